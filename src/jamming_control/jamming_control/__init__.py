@@ -1,0 +1,1 @@
+"""jamming_control."""

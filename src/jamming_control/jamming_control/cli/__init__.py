@@ -1,0 +1,1 @@
+"""ROS-facing modules."""

@@ -1,0 +1,10 @@
+# A streaming target for one finger's turnbuckle (topic interface; the action MoveCable waits).
+
+uint8 MODE_TRAVEL=0     # go to target_travel_m
+uint8 MODE_TENSION=1    # regulate the cable tension to target_tension_n
+
+string finger
+uint8 mode
+float64 target_travel_m     # m from home, within the configured travel limits
+float64 target_tension_n    # N, within [0, max tension]
+float64 max_speed_m_s       # cable speed limit for this move, m/s (0 = configured default)
