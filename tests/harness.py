@@ -1,0 +1,263 @@
+"""Process, ROS-graph and leak helpers shared by every test of the workspace (see conftest.py).
+
+``RosProcess`` starts an installed executable exactly as ``ros2 run PKG EXE`` does: the package
+prefix comes from the ament index (``share/ament_index/resource_index/packages/PKG``) and the
+program run is ``PREFIX/lib/PKG/EXE``. Processes get their own process group, log to a file and
+are stopped by pid (SIGINT, then SIGTERM, then SIGKILL) at teardown.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import random
+import signal
+import subprocess
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+
+class HarnessError(AssertionError):
+    """A test-harness expectation failed (a node did not come up, a resource leaked)."""
+
+
+# --------------------------------------------------------------------------------------------
+# ROS isolation
+
+
+@dataclass
+class DomainLease:
+    """A ROS_DOMAIN_ID held for the whole test session through an exclusive lock file."""
+
+    domain_id: int
+    _handle: IO[str]
+
+    def release(self) -> None:
+        """Drop the lock; idempotent."""
+        if not self._handle.closed:
+            self._handle.close()
+
+
+def lease_domain(low: int = 120, high: int = 230) -> DomainLease:
+    """Pick a ROS_DOMAIN_ID in [low, high] that no concurrent test session on this machine holds.
+
+    Raises HarnessError when every domain in the range is taken.
+    """
+    candidates = list(range(low, high + 1))
+    random.shuffle(candidates)
+    for domain in candidates:
+        handle = open(f'/tmp/jamming-test-domain-{domain}.lock', 'w')  # noqa: SIM115
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        return DomainLease(domain, handle)
+    raise HarnessError(f'every ROS_DOMAIN_ID in {low}..{high} is held by another test session')
+
+
+# --------------------------------------------------------------------------------------------
+# Processes started as `ros2 run` would
+
+
+def package_prefix(package: str) -> Path:
+    """Resolve the install prefix of ``package`` through the ament index on AMENT_PREFIX_PATH."""
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        if prefix and (Path(prefix) / 'share/ament_index/resource_index/packages' / package).is_file():
+            return Path(prefix)
+    raise HarnessError(f"package '{package}' is not in the ament index on AMENT_PREFIX_PATH "
+                       '(source scripts/env.sh after make setup)')
+
+
+def executable_path(package: str, executable: str) -> Path:
+    """Return ``PREFIX/lib/PACKAGE/EXECUTABLE``, as ``ros2 run`` resolves it."""
+    path = package_prefix(package) / 'lib' / package / executable
+    if not os.access(path, os.X_OK):
+        raise HarnessError(f"no executable '{executable}' in {path.parent}")
+    return path
+
+
+@dataclass
+class RosProcess:
+    """One started executable; ``stop()`` is idempotent and always reaps the process group."""
+
+    name: str
+    argv: list[str]
+    log_path: Path
+    process: subprocess.Popen[bytes] = field(repr=False)
+
+    @property
+    def pid(self) -> int:
+        return self.process.pid
+
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def log(self) -> str:
+        return self.log_path.read_text(errors='replace') if self.log_path.exists() else ''
+
+    def tail(self, lines: int = 20) -> str:
+        return '\n'.join(self.log().splitlines()[-lines:])
+
+    def signal(self, sig: int) -> None:
+        if self.alive():
+            os.killpg(self.pid, sig)
+
+    def stop(self, timeout: float = 10.0) -> int | None:
+        """SIGINT, then SIGTERM, then SIGKILL the process group; return the exit code."""
+        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+            if not self.alive():
+                break
+            try:
+                os.killpg(self.pid, sig)
+            except ProcessLookupError:
+                break
+            try:
+                self.process.wait(wait)
+            except subprocess.TimeoutExpired:
+                continue
+        try:  # children left in the group (should be none)
+            os.killpg(self.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+        return self.process.poll()
+
+
+def start_executable(package: str, executable: str, args: Sequence[str], log_dir: Path,
+                     name: str | None = None, env: dict[str, str] | None = None) -> RosProcess:
+    """Start ``package``'s ``executable`` with ``args`` in its own process group."""
+    path = executable_path(package, executable)
+    label = name or executable
+    log_dir.mkdir(parents=True, exist_ok=True)
+    log_path = log_dir / f'{label}-{int(time.monotonic() * 1000)}.log'
+    full_env = dict(os.environ)
+    full_env.update(env or {})
+    full_env.setdefault('PYTHONUNBUFFERED', '1')
+    full_env.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '0')
+    argv = [str(path), *args]
+    with open(log_path, 'wb') as log:
+        process = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=full_env,
+                                   start_new_session=True, stdin=subprocess.DEVNULL)
+    return RosProcess(label, argv, log_path, process)
+
+
+def wait_until(predicate: Callable[[], bool], timeout: float, interval: float = 0.05,
+               spin: Callable[[float], None] | None = None) -> bool:
+    """Poll ``predicate`` (spinning ``spin(interval)`` between polls) until true or timeout."""
+    deadline = time.monotonic() + timeout
+    while True:
+        if predicate():
+            return True
+        if time.monotonic() >= deadline:
+            return False
+        if spin is not None:
+            spin(interval)
+        else:
+            time.sleep(interval)
+
+
+# --------------------------------------------------------------------------------------------
+# Leak detection
+
+
+def _descendants(root: int) -> set[int]:
+    children: dict[int, list[int]] = {}
+    for entry in os.listdir('/proc'):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f'/proc/{entry}/stat') as stat:
+                fields = stat.read().rsplit(')', 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] == 'Z':  # zombies are reaped by Popen.wait/poll, not leaks of ours
+            continue
+        children.setdefault(int(fields[1]), []).append(int(entry))
+    found: set[int] = set()
+    stack = [root]
+    while stack:
+        for child in children.get(stack.pop(), []):
+            if child not in found:
+                found.add(child)
+                stack.append(child)
+    return found
+
+
+def _fd_targets() -> dict[str, str]:
+    targets: dict[str, str] = {}
+    for fd in os.listdir('/proc/self/fd'):
+        try:
+            targets[fd] = os.readlink(f'/proc/self/fd/{fd}')
+        except OSError:
+            continue
+    return targets
+
+
+def _listening_inodes() -> set[str]:
+    inodes: set[str] = set()
+    for table in ('/proc/net/tcp', '/proc/net/tcp6'):
+        try:
+            with open(table) as handle:
+                next(handle)
+                for line in handle:
+                    parts = line.split()
+                    if parts[3] == '0A':  # TCP_LISTEN
+                        inodes.add(parts[9])
+        except OSError:
+            continue
+    return inodes
+
+
+@dataclass(frozen=True)
+class ResourceSnapshot:
+    """Processes, threads, pseudo-terminals and listening TCP sockets this process owns."""
+
+    processes: frozenset[int]
+    threads: frozenset[int]
+    ptys: frozenset[str]
+    listening: frozenset[str]
+
+    @classmethod
+    def take(cls) -> ResourceSnapshot:
+        fds = _fd_targets()
+        listening = _listening_inodes()
+        sockets = {t[len('socket:['):-1] for t in fds.values() if t.startswith('socket:[')}
+        return cls(
+            processes=frozenset(_descendants(os.getpid())),
+            threads=frozenset(t.ident for t in threading.enumerate() if t.ident is not None),
+            ptys=frozenset(f'{fd}->{t}' for fd, t in fds.items()
+                           if t.startswith('/dev/pts/') or t == '/dev/ptmx'),
+            listening=frozenset(sockets & listening),
+        )
+
+    def leaks_since(self, before: ResourceSnapshot) -> list[str]:
+        leaks: list[str] = []
+        for pid in sorted(self.processes - before.processes):
+            try:
+                cmd = Path(f'/proc/{pid}/cmdline').read_bytes().replace(b'\0', b' ').decode()
+            except OSError:
+                continue
+            leaks.append(f'process {pid}: {cmd.strip()}')
+        names = {t.ident: t.name for t in threading.enumerate()}
+        leaks += [f'thread {names.get(i, i)}' for i in sorted(self.threads - before.threads)
+                  if i in names]
+        leaks += [f'pseudo-terminal fd {p}' for p in sorted(self.ptys - before.ptys)]
+        leaks += [f'listening socket inode {s}' for s in sorted(self.listening - before.listening)]
+        return leaks
+
+
+def assert_no_leaks(before: ResourceSnapshot, grace: float = 3.0) -> None:
+    """Wait up to ``grace`` s for resources created since ``before`` to go; raise if they stay."""
+    leaks: list[str] = []
+
+    def clean() -> bool:
+        nonlocal leaks
+        leaks = ResourceSnapshot.take().leaks_since(before)
+        return not leaks
+
+    if not wait_until(clean, grace, interval=0.1):
+        raise HarnessError('the test leaked: ' + '; '.join(leaks))
