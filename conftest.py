@@ -99,6 +99,25 @@ class RosProbe:
             raise harness.HarnessError(
                 f'node {namespace.rstrip("/")}/{name} did not appear within {timeout} s\n{tail}')
 
+    def call(self, srv_type: Any, name: str, request: Any, timeout: float = 10.0) -> Any:
+        """Call service ``name`` and return its response; raise HarnessError on timeout."""
+        client = self.node.create_client(srv_type, name)
+        try:
+            if not self.wait_until(client.service_is_ready, timeout):
+                raise harness.HarnessError(f'service {name} did not appear within {timeout} s')
+            future = client.call_async(request)
+            if not self.wait_until(future.done, timeout):
+                raise harness.HarnessError(f'service {name} did not answer within {timeout} s')
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def collect(self, msg_type: Any, topic: str, qos: Any = 10) -> list[Any]:
+        """Subscribe to ``topic``; the returned list fills up as messages arrive."""
+        received: list[Any] = []
+        self.node.create_subscription(msg_type, topic, received.append, qos)
+        return received
+
     def destroy(self) -> None:
         self.executor.remove_node(self.node)
         self.executor.shutdown()

@@ -1,0 +1,340 @@
+"""Lifecycle behaviour shared by the three driver nodes (regulator, valve board, turnbuckles).
+
+What every driver node does, implemented once here:
+
+- parameters with descriptors and ranges (:class:`~.params.Params`); ``autostart`` configures and
+  activates the node on start so ``ros2 run`` brings it up in one step;
+- ``configure`` builds the pure driver from the parameters and opens the port; ``activate``
+  puts the device into its safe state, then polls it and accepts commands; ``deactivate``,
+  ``shutdown``, an error and process exit put it into its safe state and log what was done;
+- ``~/connection`` (latched) and ``/diagnostics`` report the link: connected, lost (with the
+  cause), reconnect count, garbage and timeout counters;
+- a watchdog on the steady clock: once armed by a command or a heartbeat from the supervisor
+  (``heartbeat_topic``), silence for ``watchdog_timeout_s`` takes the device to its safe state;
+- pure-layer errors are converted once, here, into failed responses and diagnostics.
+
+Threading: nodes spin in a single-threaded executor, so timers and service callbacks never run
+concurrently and the drivers see one command at a time.
+"""
+
+from __future__ import annotations
+
+import time
+from abc import abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from jamming_interfaces.msg import Connection
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidParameterValueException, ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Header
+
+from jamming_control.devices.transport import ConnectionState
+from jamming_control.errors import JammingControlError
+from jamming_control.nodes.params import Params
+
+#: QoS of latched state topics: late subscribers get the last message at once.
+LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+_CONNECTION_STATES = {
+    ConnectionState.CLOSED: Connection.STATE_DISCONNECTED,
+    ConnectionState.CONNECTED: Connection.STATE_CONNECTED,
+    ConnectionState.LOST: Connection.STATE_CONNECTING,
+}
+
+
+class NotActiveError(JammingControlError):
+    """A command arrived while the node is not active; it was refused."""
+
+
+@dataclass
+class LinkReport:
+    """What a driver node says about its device on ``~/connection`` and ``/diagnostics``."""
+
+    state: int                      # Connection.STATE_*
+    detail: str = ''
+    rx_errors: int = 0
+    reconnects: int = 0
+    values: dict[str, str] = field(default_factory=dict)
+
+
+class DriverNode(LifecycleNode):
+    """Base class of the driver nodes; subclasses implement the ``device_*`` hooks.
+
+    Hooks (all called from the executor thread):
+    ``device_configure()`` builds the driver from parameters (raise ConfigError), ``device_open()``
+    opens it, ``device_close()`` closes it (idempotent), ``device_poll()`` reads and publishes,
+    ``device_safe_state(reason) -> str`` commands the safe state and says what it did,
+    ``device_report() -> LinkReport`` describes the link.
+    """
+
+    def __init__(self, node_name: str, device_name: str, **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        self.device_name = device_name
+        self.params = Params(self)
+        self.autostart = self.params.boolean(
+            'autostart', False, 'configure and activate on start (for ros2 run)')
+        self.poll_rate_hz = self.params.floating(
+            'poll_rate_hz', 20.0, 'device polling rate, Hz', 0.1, 1000.0)
+        self.watchdog_timeout_s = self.params.floating(
+            'watchdog_timeout_s', 0.0,
+            'safe state after this long without a command or supervisor heartbeat, s '
+            '(0 disables; armed by the first command or heartbeat)', 0.0, 3600.0)
+        self.heartbeat_topic = self.params.string(
+            'heartbeat_topic', '/jamming/heartbeat', 'supervisor heartbeat (std_msgs/Header)')
+        self.diagnostics_period_s = self.params.floating(
+            'diagnostics_period_s', 1.0, 'period of /diagnostics messages, s', 0.05, 60.0)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._active = False
+        self._configured = False
+        self._poll_timer: Any = None
+        self._watchdog_last: float | None = None
+        self._watchdog_tripped = ''
+        self._last_report: LinkReport | None = None
+        self._last_poll_error = ''
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.connection_pub = self.create_publisher(Connection, '~/connection', LATCHED_QOS)
+        self.create_subscription(Header, self.heartbeat_topic, self._on_heartbeat, 10)
+        self.create_timer(self.diagnostics_period_s, self.publish_diagnostics, clock=self._steady)
+        self.create_timer(0.05, self._check_watchdog, clock=self._steady)
+        self._autostart_timer: Any = None
+        if self.autostart:
+            self._autostart_timer = self.create_timer(0.0, self._do_autostart)
+
+    # ---------------------------------------------------------------- hooks
+    @abstractmethod
+    def device_configure(self) -> None: ...
+
+    @abstractmethod
+    def device_open(self) -> None: ...
+
+    @abstractmethod
+    def device_close(self) -> None: ...
+
+    @abstractmethod
+    def device_poll(self) -> None: ...
+
+    @abstractmethod
+    def device_safe_state(self, reason: str) -> str: ...
+
+    @abstractmethod
+    def device_report(self) -> LinkReport: ...
+
+    # ---------------------------------------------------------------- lifecycle
+    def _do_autostart(self) -> None:
+        self.destroy_timer(self._autostart_timer)
+        self._autostart_timer = None
+        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+            self.get_logger().error('autostart: configure failed; the node stays unconfigured')
+            return
+        if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+            self.get_logger().error('autostart: activate failed; the node stays inactive')
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            self.device_configure()
+            self.device_open()
+        except JammingControlError as error:
+            self.get_logger().error(f'configure failed: {error}')
+            self._safe_close()
+            self.publish_connection()
+            return TransitionCallbackReturn.FAILURE
+        self._configured = True
+        self.get_logger().info(f'configured: {self.device_name} open')
+        self.publish_connection()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        what = self.go_safe('activation')
+        self.get_logger().info(f'activating from a known state: {what}')
+        self._poll_timer = self.create_timer(1.0 / self.poll_rate_hz, self._poll,
+                                             clock=self._steady)
+        self._active = True
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_polling()
+        self.get_logger().info(f'deactivated; safe state: {self.go_safe("deactivate")}')
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._safe_close()
+        self._configured = False
+        self.publish_connection()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.finish('shutdown')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.finish('error')
+        return TransitionCallbackReturn.SUCCESS
+
+    def finish(self, reason: str) -> None:
+        """Safe state and close, for shutdown, error and process exit; idempotent."""
+        self._stop_polling()
+        if self._configured:
+            self.get_logger().info(f'{reason}: safe state: {self.go_safe(reason)}')
+        self._safe_close()
+        self._configured = False
+
+    def _stop_polling(self) -> None:
+        self._active = False
+        if self._poll_timer is not None:
+            self.destroy_timer(self._poll_timer)
+            self._poll_timer = None
+
+    def _safe_close(self) -> None:
+        try:
+            self.device_close()
+        except JammingControlError as error:
+            self.get_logger().warning(f'closing {self.device_name}: {error}')
+
+    def go_safe(self, reason: str) -> str:
+        """Command the safe state; never raises (a failure is logged and returned as text)."""
+        try:
+            return self.device_safe_state(reason)
+        except JammingControlError as error:
+            text = f'could not reach the safe state ({reason}): {error}'
+            self.get_logger().error(text)
+            return text
+
+    # ---------------------------------------------------------------- polling
+    def _poll(self) -> None:
+        try:
+            self.device_poll()
+            self._last_poll_error = ''
+        except JammingControlError as error:
+            text = str(error)
+            if text != self._last_poll_error:
+                self.get_logger().warning(f'poll: {text}')
+            self._last_poll_error = text
+        self.publish_connection()
+
+    # ---------------------------------------------------------------- commands
+    def require_active(self) -> None:
+        """Raise NotActiveError unless the node is active (commands are never queued)."""
+        if not self._active:
+            raise NotActiveError(f'{self.get_name()} is not active: configure and activate it '
+                                 'first (or start it with autostart:=true)')
+
+    def note_command(self) -> None:
+        """A command arrived: arm or feed the watchdog."""
+        self._feed_watchdog()
+
+    def guarded(self, action: Callable[[], str]) -> tuple[bool, str]:
+        """Run a command; convert the package's errors into (accepted, message) once, here."""
+        try:
+            self.require_active()
+            self.note_command()
+            return True, action()
+        except JammingControlError as error:
+            self.get_logger().warning(f'refused: {error}')
+            return False, str(error)
+
+    # ---------------------------------------------------------------- watchdog
+    def _on_heartbeat(self, _msg: Header) -> None:
+        self._feed_watchdog()
+
+    def _feed_watchdog(self) -> None:
+        self._watchdog_last = time.monotonic()
+        self._watchdog_tripped = ''
+
+    def _check_watchdog(self) -> None:
+        if (self.watchdog_timeout_s <= 0.0 or self._watchdog_last is None
+                or not self._active):
+            return
+        silent = time.monotonic() - self._watchdog_last
+        if silent <= self.watchdog_timeout_s:
+            return
+        self._watchdog_last = None  # disarmed until the next command or heartbeat
+        self._watchdog_tripped = (f'watchdog: no command or heartbeat for {silent:.2f} s '
+                                  f'(limit {self.watchdog_timeout_s:.2f} s)')
+        what = self.go_safe('watchdog')
+        self.get_logger().error(f'{self._watchdog_tripped}; safe state: {what}')
+        self.publish_diagnostics()
+
+    # ---------------------------------------------------------------- reporting
+    def stamp(self) -> Time:
+        return self.get_clock().now().to_msg()
+
+    def publish_connection(self, force: bool = False) -> None:
+        """Publish ``~/connection`` when the link report changed (or when forced)."""
+        report = self.device_report() if self._configured else LinkReport(
+            Connection.STATE_DISCONNECTED, 'not configured')
+        previous = self._last_report
+        if not force and previous is not None and (previous.state, previous.detail) == (
+                report.state, report.detail):
+            self._last_report = report
+            return
+        self._last_report = report
+        self.connection_pub.publish(Connection(
+            device=self.device_name, state=report.state, detail=report.detail,
+            reconnects=report.reconnects, rx_errors=report.rx_errors, since=self.stamp()))
+        if previous is not None:
+            self.publish_diagnostics()
+
+    def publish_diagnostics(self) -> None:
+        report = self._last_report or LinkReport(Connection.STATE_DISCONNECTED, 'not configured')
+        status = DiagnosticStatus(name=f'{self.get_name()}: {self.device_name}',
+                                  hardware_id=self.device_name)
+        if report.state == Connection.STATE_CONNECTED and not self._watchdog_tripped:
+            status.level = DiagnosticStatus.OK
+            status.message = 'connected' if self._active else 'connected, inactive'
+        elif report.state == Connection.STATE_CONNECTED:
+            status.level = DiagnosticStatus.WARN
+            status.message = self._watchdog_tripped
+        elif not self._configured:
+            status.level = DiagnosticStatus.STALE
+            status.message = report.detail or 'not configured'
+        else:
+            status.level = DiagnosticStatus.ERROR
+            status.message = report.detail or 'disconnected'
+        values = {'active': str(self._active), 'reconnects': str(report.reconnects),
+                  'rx_errors': str(report.rx_errors), **report.values}
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        self.diagnostics_pub.publish(DiagnosticArray(header=Header(stamp=self.stamp()),
+                                                     status=[status]))
+
+
+def connection_code(state: ConnectionState) -> int:
+    """Map a pure driver's connection state onto the Connection message constants."""
+    return _CONNECTION_STATES[state]
+
+
+def run_node(factory: Callable[[], DriverNode | Any], args: list[str] | None = None) -> int:
+    """Jazzy main(): init, spin, and on exit put a driver into its safe state; return exit code.
+
+    A parameter ROS refuses at start-up (out of range, wrong type) ends the process with one log
+    line naming the parameter and exit code 2.
+    """
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (InvalidParameterValueException, ParameterException, JammingControlError) as error:
+        rclpy.logging.get_logger('jamming').fatal(f'refusing to start: {error}')
+        code = 2
+    finally:
+        if isinstance(node, DriverNode):
+            node.finish('process exit')
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
