@@ -94,7 +94,11 @@ class RosProbe:
     def wait_for_node(self, name: str, namespace: str = '/', timeout: float = 20.0,
                       process: harness.RosProcess | None = None) -> None:
         """Wait until node ``namespace/name`` is in the graph; raise with its log if not."""
-        if not self.wait_until(lambda: self.node_visible(name, namespace), timeout):
+        def up_or_dead() -> bool:
+            return self.node_visible(name, namespace) or (process is not None
+                                                          and not process.alive())
+
+        if not self.wait_until(up_or_dead, timeout) or not self.node_visible(name, namespace):
             tail = process.tail() if process is not None else ''
             raise harness.HarnessError(
                 f'node {namespace.rstrip("/")}/{name} did not appear within {timeout} s\n{tail}')

@@ -17,6 +17,7 @@ from rcl_interfaces.msg import (
     ParameterType,
 )
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from jamming_control.errors import ConfigError
 
@@ -78,5 +79,12 @@ class Params:
         """A string-array parameter. An empty default needs a typed descriptor, given here."""
         descriptor = ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY,
                                          description=description, read_only=read_only)
-        value = self._declare(name, list(default), descriptor)
+        full = self._name(name)
+        descriptor.name = full
+        if self._node.has_parameter(full):
+            value = self._node.get_parameter(full).value
+        else:
+            # rclpy infers BYTE_ARRAY from an empty list: declare by type, then default.
+            initial = list(default) if default else Parameter.Type.STRING_ARRAY
+            value = self._node.declare_parameter(full, initial, descriptor).value
         return [str(item) for item in (value or [])]
