@@ -13,8 +13,9 @@ What every driver node does, implemented once here:
   (``heartbeat_topic``), silence for ``watchdog_timeout_s`` takes the device to its safe state;
 - pure-layer errors are converted once, here, into failed responses and diagnostics.
 
-Threading: nodes spin in a single-threaded executor, so timers and service callbacks never run
-concurrently and the drivers see one command at a time.
+Threading: timers and service callbacks share the node's default (mutually exclusive) callback
+group, so they never run concurrently; the turnbuckle node's action runs in a reentrant group
+and only touches shared state under its lock. The drivers are thread-safe in any case.
 """
 
 from __future__ import annotations
@@ -31,7 +32,11 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from jamming_interfaces.msg import Connection
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import (
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
@@ -312,9 +317,12 @@ def connection_code(state: ConnectionState) -> int:
     return _CONNECTION_STATES[state]
 
 
-def run_node(factory: Callable[[], DriverNode | Any], args: list[str] | None = None) -> int:
+def run_node(factory: Callable[[], DriverNode | Any], args: list[str] | None = None,
+             multithreaded: bool = False) -> int:
     """Jazzy main(): init, spin, and on exit put a driver into its safe state; return exit code.
 
+    ``multithreaded`` spins a MultiThreadedExecutor (nodes with long-running action callbacks in a
+    reentrant group); the default single-threaded executor serialises every callback.
     A parameter ROS refuses at start-up (out of range, wrong type) ends the process with one log
     line naming the parameter and exit code 2.
     """
@@ -323,7 +331,7 @@ def run_node(factory: Callable[[], DriverNode | Any], args: list[str] | None = N
     code = 0
     try:
         node = factory()
-        executor = SingleThreadedExecutor()
+        executor = MultiThreadedExecutor() if multithreaded else SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -1,0 +1,512 @@
+"""``turnbuckle_node``: the fingers' cable-tensioning turnbuckles on ODrive drives (CAN Simple).
+
+Interfaces:
+
+- ``~/joint_states`` ``sensor_msgs/JointState``: ``<finger>_turnbuckle`` angle (rad), velocity
+  (rad/s), effort (turnbuckle torque, N m);
+- ``~/cable_states`` ``jamming_interfaces/CableState``: one message per finger per cycle, cable
+  travel (m) and tension estimate (N), axis state and errors, contact flag;
+- ``~/cable_target`` ``jamming_interfaces/CableTarget`` (subscription): streaming travel or
+  tension targets;
+- ``~/move_cable`` ``jamming_interfaces/action/MoveCable``: a move with feedback, optional stop on
+  contact (tension rise or travel stall), timeout and cancel (cancel holds where the cable is);
+- ``~/estop``, ``~/clear_errors`` ``std_srvs/Trigger``; ``~/connection`` (latched),
+  ``/diagnostics``.
+
+Every target is checked against the finger's travel and tension limits before any frame is
+sent. Travel moves are ramped here at ``max_speed_m_s`` so a stop is immediate. Safe state: every
+axis IDLE (no torque). The CAN bus is opened in ``configure`` with ``can_interface``,
+``can_channel`` and ``can_bitrate`` (socketcan, slcan, virtual ...); when it fails it is reopened
+with bounded backoff and the axes stay disarmed until the next command.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import can
+from jamming_interfaces.action import MoveCable
+from jamming_interfaces.msg import CableState, CableTarget, Connection
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+from std_srvs.srv import Trigger
+
+from jamming_control.devices import odrive_driver as odrive
+from jamming_control.devices.cable_motion import ContactDetector, ContactSettings, TravelRamp
+from jamming_control.devices.odrive_codec import ControlMode
+from jamming_control.devices.transport import Backoff, ConnectionState, Reconnector
+from jamming_control.errors import ConfigError, JammingControlError, LimitError
+from jamming_control.nodes.driver_base import DriverNode, LinkReport, connection_code, run_node
+
+
+@dataclass
+class FingerMotion:
+    """What one finger is doing; shared by the control timer and the action thread (locked)."""
+
+    cfg: odrive.FingerAxisConfig
+    home_m: float
+    max_speed_m_s: float
+    mode: str = 'idle'                 # 'idle', 'travel' or 'tension'
+    ramp: TravelRamp = field(default_factory=TravelRamp)
+    contact: ContactDetector | None = None
+    stop_on_contact: bool = False
+    target_tension_n: float = 0.0
+    snapshot: odrive.AxisSnapshot | None = None
+
+
+class TurnbuckleNode(DriverNode):
+    """Lifecycle node around :class:`ODriveTurnbuckles` (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__('turnbuckles', device_name='turnbuckles')
+        p = self.params
+        self.device_name = p.string('device_name', self.get_name(),
+                                    'device name used in messages and diagnostics')
+        self.can_interface = p.string('can_interface', 'socketcan',
+                                      'python-can interface (socketcan, slcan, virtual, ...)')
+        self.can_channel = p.string('can_channel', 'can0',
+                                    'python-can channel (can0, a serial path for slcan, ...)')
+        self.can_bitrate = p.integer('can_bitrate', 250000, 'CAN bitrate, bit/s', 10000, 1000000)
+        self.slcan_sleep_after_open_s = p.floating(
+            'slcan_sleep_after_open_s', 2.0, 'slcan only: wait after opening the adapter, s',
+            0.0, 10.0)
+        self.heartbeat_timeout_s = p.floating('heartbeat_timeout_s', 0.5,
+                                              'axis dead after this long without heartbeat, s',
+                                              0.05, 10.0)
+        self.confirm_timeout_s = p.floating('confirm_timeout_s', 1.0,
+                                            'wait for the axis state confirmation, s', 0.05, 10.0)
+        self.travel_tolerance_m = p.floating('travel_tolerance_m', 0.0002,
+                                             'a travel move is done within this, m', 1e-6, 0.05)
+        self.tension_tolerance_n = p.floating('tension_tolerance_n', 0.5,
+                                              'a tension move is done within this, N', 1e-3, 50.0)
+        self.default_timeout_s = p.floating('move_timeout_s', 20.0,
+                                            'default MoveCable timeout, s', 0.1, 600.0)
+        self.contact = ContactSettings(
+            tension_rise_n=p.floating('contact_tension_rise_n', 2.0,
+                                      'contact: tension rise over the move start, N', 0.01, 500.0),
+            stall_lag_m=p.floating('contact_stall_lag_m', 0.002,
+                                   'contact: cable behind the ramp by more than this, m',
+                                   1e-5, 0.1),
+            stall_time_s=p.floating('contact_stall_time_s', 0.3,
+                                    'contact: ... for this long, s', 0.01, 10.0))
+        self.finger_names = p.strings('finger_names', [], 'names of the fingers (one axis each)')
+        self.fingers: dict[str, FingerMotion] = {}
+        for name in self.finger_names:
+            self.fingers[name] = self._declare_finger(name)
+        self.frame_id = p.string('frame_id', self.get_name(), 'frame_id of published headers')
+        self.bus: can.BusABC | None = None
+        self.driver: odrive.ODriveTurnbuckles | None = None
+        self.reconnector = Reconnector(Backoff(0.2, 5.0))
+        self.lock = threading.Lock()
+        self._last_poll = time.monotonic()
+        self.joint_pub = self.create_lifecycle_publisher(JointState, '~/joint_states', 10)
+        self.cable_pub = self.create_lifecycle_publisher(CableState, '~/cable_states', 10)
+        self.create_subscription(CableTarget, '~/cable_target', self._on_target, 10)
+        self.create_service(Trigger, '~/estop', self._on_estop)
+        self.create_service(Trigger, '~/clear_errors', self._on_clear_errors)
+        self.action_server = ActionServer(
+            self, MoveCable, '~/move_cable', execute_callback=self._execute_move,
+            goal_callback=self._on_goal, cancel_callback=lambda _goal: CancelResponse.ACCEPT,
+            callback_group=ReentrantCallbackGroup())
+
+    def _declare_finger(self, name: str) -> FingerMotion:
+        p = self.params
+        key = f'fingers.{name}.'
+        node_id = p.integer(key + 'node_id', -1, f'ODrive CAN node id of {name}', -1, 63)
+        lead = p.floating(key + 'lead_m', 0.001, 'cable travel per turnbuckle revolution, m',
+                          1e-6, 0.1)
+        gear = p.floating(key + 'gear_ratio', 1.0, 'motor rev per turnbuckle rev', 0.01, 1000.0)
+        efficiency = p.floating(key + 'efficiency', 1.0, 'screw efficiency', 0.01, 1.0)
+        zero = p.floating(key + 'zero_position_rev', 0.0, 'motor position at zero travel, rev',
+                          -1e6, 1e6)
+        travel_min = p.floating(key + 'travel_min_m', 0.0, 'lowest cable travel, m', -1.0, 1.0)
+        travel_max = p.floating(key + 'travel_max_m', 0.03, 'highest cable travel, m', -1.0, 1.0)
+        max_tension = p.floating(key + 'max_tension_n', 40.0, 'highest cable tension, N',
+                                 0.0, 5000.0)
+        home = p.floating(key + 'home_travel_m', 0.0, 'slack (home) cable travel, m', -1.0, 1.0)
+        speed = p.floating(key + 'max_speed_m_s', 0.01, 'cable speed limit, m/s', 1e-5, 1.0)
+        vel_limit = p.floating(key + 'vel_limit_rev_s', 10.0, 'ODrive velocity limit, rev/s',
+                               0.01, 200.0)
+        current_limit = p.floating(key + 'current_limit_a', 10.0, 'ODrive current limit, A',
+                                   0.1, 120.0)
+        if node_id < 0:
+            raise ConfigError(f"parameter '{key}node_id' must be set for finger '{name}'")
+        if not travel_min <= home <= travel_max:
+            raise ConfigError(f"parameter '{key}home_travel_m' ({home} m) is outside "
+                              f'[{travel_min}, {travel_max}] m')
+        drive_speed = vel_limit / gear * lead
+        if speed > drive_speed:
+            raise ConfigError(f"parameter '{key}max_speed_m_s' ({speed} m/s) is faster than the "
+                              f'drive allows: vel_limit_rev_s / gear_ratio * lead_m = '
+                              f'{drive_speed:.6f} m/s')
+        cfg = odrive.FingerAxisConfig(
+            name=name, node_id=node_id,
+            transmission=odrive.TurnbuckleTransmission(lead, gear, efficiency, zero),
+            travel_limits_m=(travel_min, travel_max), tension_limits_n=(0.0, max_tension),
+            vel_limit_rev_s=vel_limit, current_limit_a=current_limit)
+        return FingerMotion(cfg=cfg, home_m=home, max_speed_m_s=speed)
+
+    # ---------------------------------------------------------------- hooks
+    def _open_bus(self) -> can.BusABC:
+        kwargs: dict[str, Any] = {}
+        if self.can_interface == 'slcan':
+            kwargs['sleep_after_open'] = self.slcan_sleep_after_open_s
+        try:
+            return can.Bus(interface=self.can_interface, channel=self.can_channel,
+                           bitrate=self.can_bitrate, **kwargs)
+        except (can.CanError, OSError, ValueError, ImportError) as error:
+            raise ConfigError(f'cannot open CAN bus {self.can_interface}:{self.can_channel}: '
+                              f'{error}') from error
+
+    def device_configure(self) -> None:
+        if not self.fingers:
+            raise ConfigError("parameter 'finger_names' is empty: configure at least one finger")
+
+    def device_open(self) -> None:
+        self.bus = self._open_bus()
+        self.driver = odrive.ODriveTurnbuckles(
+            self.bus, [f.cfg for f in self.fingers.values()],
+            heartbeat_timeout_s=self.heartbeat_timeout_s,
+            confirm_timeout_s=self.confirm_timeout_s, name=self.device_name)
+        self.driver.open()
+
+    def device_close(self) -> None:
+        if self.driver is not None:
+            self.driver.close()
+        if self.bus is not None:
+            try:
+                self.bus.shutdown()
+            except (can.CanError, OSError):
+                pass  # the adapter is gone already; nothing left to release
+            self.bus = None
+
+    def device_poll(self) -> None:
+        assert self.driver is not None
+        self._reconnect_if_lost()
+        now = time.monotonic()
+        dt, self._last_poll = now - self._last_poll, now
+        snapshots = self.driver.poll()
+        with self.lock:
+            for name, motion in self.fingers.items():
+                motion.snapshot = snapshots[name]
+                self._advance(name, motion, now, dt)
+        self._publish(snapshots)
+
+    def _advance(self, name: str, motion: FingerMotion, now: float, dt: float) -> None:
+        snap = motion.snapshot
+        if motion.mode != 'travel' or snap is None or snap.travel_m is None:
+            return
+        if not snap.alive or snap.armed_mode is not ControlMode.POSITION_CONTROL:
+            motion.mode = 'idle'
+            motion.ramp.stop_at(snap.travel_m)
+            return
+        if motion.stop_on_contact and motion.contact is not None and motion.contact.update(
+                now, snap.tension_n or 0.0, snap.travel_m, motion.ramp.setpoint_m):
+            motion.ramp.stop_at(snap.travel_m)
+        elif motion.ramp.active:
+            motion.ramp.step(dt)
+        else:
+            return
+        self._send_travel(name, motion.ramp.setpoint_m)
+
+    def _send_travel(self, name: str, travel_m: float) -> None:
+        assert self.driver is not None
+        try:
+            self.driver.set_travel(name, travel_m)
+        except JammingControlError as error:
+            self.get_logger().warning(f'{name}: travel command failed: {error}')
+
+    def _reconnect_if_lost(self) -> None:
+        assert self.driver is not None
+        if self.driver.connection_state is not ConnectionState.LOST:
+            return
+        if not self.reconnector.due():
+            return
+        try:
+            bus = self._open_bus()
+        except ConfigError as error:
+            self.reconnector.failed(str(error))
+            return
+        old, self.bus = self.bus, bus
+        if old is not None:
+            try:
+                old.shutdown()
+            except (can.CanError, OSError):
+                pass  # the failed adapter may refuse even this
+        self.driver.replace_bus(bus)
+        self.reconnector.succeeded()
+        self.get_logger().info('CAN bus reopened; axes stay disarmed until the next command')
+
+    def device_safe_state(self, reason: str) -> str:
+        if self.driver is None:
+            return 'no device'
+        with self.lock:
+            for motion in self.fingers.values():
+                motion.mode = 'idle'
+                motion.ramp.active = False
+        failures = []
+        for name in self.fingers:
+            try:
+                self.driver.disarm(name)
+            except JammingControlError as error:
+                failures.append(f'{name}: {error}')
+        if failures:
+            raise JammingControlError('could not idle ' + '; '.join(failures))
+        return 'all axes IDLE (no torque)'
+
+    def device_report(self) -> LinkReport:
+        if self.driver is None:
+            return LinkReport(Connection.STATE_DISCONNECTED, 'not configured')
+        counters = self.driver.counters
+        values = {'interface': self.can_interface, 'channel': self.can_channel,
+                  'frames_received': str(counters.frames_received),
+                  'frames_sent': str(counters.frames_sent),
+                  'heartbeat_losses': str(counters.heartbeat_losses),
+                  'malformed_frames': str(counters.malformed_frames)}
+        report = LinkReport(connection_code(self.driver.connection_state),
+                            self.driver.last_error, rx_errors=counters.malformed_frames,
+                            reconnects=self.reconnector.attempts, values=values)
+        if self.driver.connection_state is not ConnectionState.CONNECTED:
+            report.detail = report.detail or self.driver.connection_state.value
+            return report
+        dead, faulted = [], []
+        for name, snap in self.driver.snapshots().items():
+            if not snap.alive:
+                dead.append(f'{name} (node {snap.node_id})')
+            elif snap.axis_error:
+                faulted.append(f'{name}: {snap.error_names}')
+        if faulted:
+            report.state, report.detail = Connection.STATE_FAULT, '; '.join(faulted)
+        elif dead:
+            report.state = Connection.STATE_SILENT
+            report.detail = 'no heartbeat from ' + ', '.join(dead)
+        return report
+
+    # ---------------------------------------------------------------- commands
+    def start_travel(self, name: str, goal_m: float, speed_m_s: float,
+                     stop_on_contact: bool) -> None:
+        """Arm (if needed) and start a ramped travel move. :raises JammingControlError."""
+        motion = self._finger(name)
+        low, high = motion.cfg.travel_limits_m
+        if not math.isfinite(goal_m) or not low <= goal_m <= high:
+            raise LimitError(f"finger '{name}': travel {goal_m} m outside the limits "
+                             f'[{low}, {high}] m; nothing sent')
+        speed = motion.max_speed_m_s if speed_m_s <= 0.0 else speed_m_s
+        if not math.isfinite(speed) or speed > motion.max_speed_m_s:
+            raise LimitError(f"finger '{name}': speed {speed_m_s} m/s above the limit "
+                             f'{motion.max_speed_m_s} m/s; nothing sent')
+        snap = self._armed(name, ControlMode.POSITION_CONTROL)
+        with self.lock:
+            start = snap.travel_m if snap.travel_m is not None else motion.ramp.setpoint_m
+            motion.ramp.start(start, goal_m, speed)
+            motion.mode = 'travel'
+            motion.stop_on_contact = stop_on_contact
+            motion.contact = ContactDetector(self.contact)
+            motion.contact.reset(snap.tension_n or 0.0)
+
+    def start_tension(self, name: str, tension_n: float) -> None:
+        """Arm in torque control and command a tension. :raises JammingControlError."""
+        motion = self._finger(name)
+        low, high = motion.cfg.tension_limits_n
+        if not math.isfinite(tension_n) or not low <= tension_n <= high:
+            raise LimitError(f"finger '{name}': tension {tension_n} N outside the limits "
+                             f'[{low}, {high}] N; nothing sent')
+        self._armed(name, ControlMode.TORQUE_CONTROL)
+        assert self.driver is not None
+        self.driver.set_tension(name, tension_n)
+        with self.lock:
+            motion.mode = 'tension'
+            motion.target_tension_n = tension_n
+            motion.ramp.active = False
+
+    def stop(self, name: str) -> None:
+        """Stop a finger where its cable is (travel hold)."""
+        motion = self._finger(name)
+        with self.lock:
+            snap = motion.snapshot
+            if motion.mode == 'travel' and snap is not None and snap.travel_m is not None:
+                motion.ramp.stop_at(snap.travel_m)
+                self._send_travel(name, snap.travel_m)
+            elif motion.mode == 'tension' and snap is not None and snap.travel_m is not None:
+                low, high = motion.cfg.travel_limits_m
+                hold = min(max(snap.travel_m, low), high)
+                motion.mode = 'idle'
+                try:
+                    self._armed(name, ControlMode.POSITION_CONTROL)
+                    self._send_travel(name, hold)
+                    motion.ramp.stop_at(hold)
+                    motion.mode = 'travel'
+                except JammingControlError as error:
+                    self.get_logger().warning(f'{name}: hold failed: {error}')
+
+    def _armed(self, name: str, mode: ControlMode) -> odrive.AxisSnapshot:
+        assert self.driver is not None
+        snap = self.driver.snapshots()[name]
+        if snap.armed_mode is mode:
+            return snap
+        return self.driver.arm(name, mode)
+
+    def _finger(self, name: str) -> FingerMotion:
+        try:
+            return self.fingers[name]
+        except KeyError:
+            raise ConfigError(f"unknown finger '{name}': known fingers are "
+                              f"{', '.join(self.fingers)}") from None
+
+    def _on_target(self, msg: CableTarget) -> None:
+        def apply() -> str:
+            if msg.mode == CableTarget.MODE_TRAVEL:
+                self.start_travel(msg.finger, msg.target_travel_m, msg.max_speed_m_s, False)
+                return f'{msg.finger}: travel {msg.target_travel_m} m'
+            if msg.mode == CableTarget.MODE_TENSION:
+                self.start_tension(msg.finger, msg.target_tension_n)
+                return f'{msg.finger}: tension {msg.target_tension_n} N'
+            raise ConfigError(f'unknown CableTarget mode {msg.mode}: use 0 (TRAVEL) or 1 '
+                              '(TENSION)')
+
+        self.guarded(apply)
+
+    def _on_estop(self, _request: Trigger.Request, response: Trigger.Response) -> Any:
+        assert self.driver is not None or not self._configured
+        try:
+            if self.driver is None:
+                raise JammingControlError('not configured: no bus to send Estop on')
+            with self.lock:
+                for motion in self.fingers.values():
+                    motion.mode = 'idle'
+                    motion.ramp.active = False
+            self.driver.estop()
+            response.success, response.message = True, 'Estop sent to every axis'
+            self.get_logger().error('ESTOP requested')
+        except JammingControlError as error:
+            response.success, response.message = False, str(error)
+        return response
+
+    def _on_clear_errors(self, _request: Trigger.Request, response: Trigger.Response) -> Any:
+        def apply() -> str:
+            assert self.driver is not None
+            for name in self.fingers:
+                self.driver.clear_errors(name)
+            return 'Clear_Errors sent to every axis'
+
+        response.success, response.message = self.guarded(apply)
+        return response
+
+    # ---------------------------------------------------------------- action
+    def _on_goal(self, goal: MoveCable.Goal) -> GoalResponse:
+        if goal.finger not in self.fingers or not self._active:
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def _execute_move(self, handle: Any) -> MoveCable.Result:
+        goal: MoveCable.Goal = handle.request
+        result = MoveCable.Result()
+
+        def finish(success: bool, message: str) -> MoveCable.Result:
+            motion = self.fingers[goal.finger]
+            snap = motion.snapshot
+            result.success, result.message = success, message
+            result.contact = bool(motion.contact is not None and motion.contact.reason)
+            if snap is not None:
+                result.cable_travel_m = snap.travel_m or 0.0
+                result.cable_tension_n = snap.tension_n or 0.0
+            return result
+
+        try:
+            self.require_active()
+            self.note_command()
+            if goal.mode == MoveCable.Goal.MODE_TENSION:
+                self.start_tension(goal.finger, goal.target_tension_n)
+            else:
+                self.start_travel(goal.finger, goal.target_travel_m, goal.max_speed_m_s,
+                                  goal.stop_on_contact)
+        except JammingControlError as error:
+            handle.abort()
+            return finish(False, str(error))
+        timeout = goal.timeout_s if goal.timeout_s > 0.0 else self.default_timeout_s
+        deadline = time.monotonic() + timeout
+        motion = self.fingers[goal.finger]
+        while True:
+            time.sleep(1.0 / self.poll_rate_hz)
+            self.note_command()
+            snap = motion.snapshot
+            if handle.is_cancel_requested:
+                self.stop(goal.finger)
+                handle.canceled()
+                return finish(False, 'cancelled: cable held where it was')
+            if snap is None or not snap.alive:
+                handle.abort()
+                return finish(False, f"finger '{goal.finger}': axis lost its heartbeat")
+            if snap.axis_error:
+                handle.abort()
+                return finish(False, f"finger '{goal.finger}': axis error {snap.error_names}")
+            travel, tension = snap.travel_m or 0.0, snap.tension_n or 0.0
+            handle.publish_feedback(MoveCable.Feedback(
+                cable_travel_m=travel, cable_tension_n=tension,
+                motor_torque_nm=snap.torque_estimate_nm or 0.0,
+                contact=bool(motion.contact and motion.contact.reason)))
+            if goal.mode == MoveCable.Goal.MODE_TENSION:
+                if abs(tension - goal.target_tension_n) <= self.tension_tolerance_n:
+                    handle.succeed()
+                    return finish(True, f'tension {tension:.2f} N reached')
+            elif goal.stop_on_contact and motion.contact is not None and motion.contact.reason:
+                handle.succeed()
+                return finish(True, f'contact: {motion.contact.reason}')
+            elif motion.ramp.done and abs(travel - goal.target_travel_m) <= (
+                    self.travel_tolerance_m):
+                handle.succeed()
+                return finish(True, f'travel {travel * 1000:.2f} mm reached')
+            if time.monotonic() > deadline:
+                self.stop(goal.finger)
+                handle.abort()
+                return finish(False, f"finger '{goal.finger}': timeout after {timeout:.1f} s at "
+                                     f'travel {travel * 1000:.2f} mm, tension {tension:.2f} N')
+
+    # ---------------------------------------------------------------- publishing
+    def _publish(self, snapshots: dict[str, odrive.AxisSnapshot]) -> None:
+        header = Header(stamp=self.stamp(), frame_id=self.frame_id)
+        joints = JointState(header=header)
+        report = self.device_report()
+        for name, snap in snapshots.items():
+            if snap.turnbuckle_angle_rad is None:
+                continue  # no encoder estimate yet: nothing is published rather than NaN
+            motion = self.fingers[name]
+            joints.name.append(f'{name}_turnbuckle')
+            joints.position.append(snap.turnbuckle_angle_rad)
+            joints.velocity.append(snap.turnbuckle_velocity_rad_s or 0.0)
+            joints.effort.append(snap.turnbuckle_effort_nm or 0.0)
+            iq = self.driver.extra(name).get('iq') if self.driver else None
+            self.cable_pub.publish(CableState(
+                header=header, finger=name, node_id=snap.node_id,
+                motor_position_rad=(snap.position_rev or 0.0) * 2.0 * math.pi,
+                motor_velocity_rad_s=(snap.velocity_rev_s or 0.0) * 2.0 * math.pi,
+                motor_torque_nm=snap.torque_estimate_nm or 0.0,
+                motor_current_a=float(iq[1]) if iq else 0.0,
+                cable_travel_m=snap.travel_m or 0.0, cable_tension_n=snap.tension_n or 0.0,
+                target_travel_m=motion.ramp.setpoint_m if motion.mode == 'travel'
+                else (snap.travel_m or 0.0),
+                target_tension_n=motion.target_tension_n if motion.mode == 'tension' else 0.0,
+                axis_state=snap.axis_state, axis_error=snap.axis_error,
+                errors=snap.error_names.split('|') if snap.axis_error else [],
+                contact=bool(motion.contact is not None and motion.contact.reason),
+                connection=Connection(device=f'{self.device_name}/{name}',
+                                      state=report.state if snap.alive
+                                      else Connection.STATE_SILENT,
+                                      detail=report.detail, since=header.stamp)))
+        if joints.name:
+            self.joint_pub.publish(joints)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run jamming_control turnbuckle_node``."""
+    return run_node(TurnbuckleNode, args, multithreaded=True)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,117 @@
+"""turnbuckle_node in its own process against ODrive emulators behind an SLCAN adapter on a pty."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import pytest
+
+from jamming_sim.emulators.odrive import ODriveEmulator
+from jamming_sim.emulators.pty_server import PtyServer
+from jamming_sim.emulators.slcan import SlcanAdapter
+
+pytestmark = pytest.mark.ros
+
+NODE = 'turnbuckles'
+LEAD_M = 0.001       # 1 mm of cable per turnbuckle revolution
+GEAR = 10.0          # motor revolutions per turnbuckle revolution
+
+
+@pytest.fixture
+def bus() -> Iterator[tuple[ODriveEmulator, PtyServer]]:
+    drives = ODriveEmulator([0, 1])
+    server = PtyServer(SlcanAdapter(drives), name='slcan').start()
+    yield drives, server
+    server.stop()
+
+
+@pytest.fixture
+def turnbuckles(bus: tuple[ODriveEmulator, PtyServer], ros_run: Callable[..., Any],
+                ros_probe: Any) -> Any:
+    _, server = bus
+    args = ['--ros-args', '-r', f'__node:={NODE}', '-p', 'autostart:=true',
+            '-p', 'can_interface:=slcan', '-p', f'can_channel:={server.path}',
+            '-p', 'slcan_sleep_after_open_s:=0.0', '-p', 'poll_rate_hz:=50.0',
+            '-p', 'finger_names:=[left, right]']
+    for name, node_id in (('left', 0), ('right', 1)):
+        args += ['-p', f'fingers.{name}.node_id:={node_id}',
+                 '-p', f'fingers.{name}.lead_m:={LEAD_M}', '-p', f'fingers.{name}.gear_ratio:={GEAR}',
+                 '-p', f'fingers.{name}.travel_max_m:=0.02',
+                 '-p', f'fingers.{name}.vel_limit_rev_s:=50.0',
+                 '-p', f'fingers.{name}.max_speed_m_s:=0.004']
+    process = ros_run('jamming_control', 'turnbuckle_node', *args, name=NODE)
+    ros_probe.wait_for_node(NODE, process=process)
+    return process
+
+
+def move(probe: Any, finger: str, travel_m: float, timeout: float = 15.0) -> Any:
+    from jamming_interfaces.action import MoveCable
+    from rclpy.action import ActionClient
+
+    client = ActionClient(probe.node, MoveCable, f'/{NODE}/move_cable')
+    try:
+        assert probe.wait_until(client.server_is_ready, 10.0)
+        goal_future = client.send_goal_async(MoveCable.Goal(
+            finger=finger, mode=MoveCable.Goal.MODE_TRAVEL, target_travel_m=travel_m,
+            timeout_s=timeout))
+        assert probe.wait_until(goal_future.done, 10.0)
+        handle = goal_future.result()
+        if not handle.accepted:
+            return None
+        result_future = handle.get_result_async()
+        assert probe.wait_until(result_future.done, timeout + 5.0)
+        return result_future.result().result
+    finally:
+        client.destroy()
+
+
+def test_a_travel_move_turns_the_motor_by_travel_over_lead_times_gearing(
+        bus: tuple[ODriveEmulator, PtyServer], turnbuckles: Any, ros_probe: Any) -> None:
+    from sensor_msgs.msg import JointState
+
+    drives, _ = bus
+    joints = ros_probe.collect(JointState, f'/{NODE}/joint_states')
+    result = move(ros_probe, 'left', 0.005)
+    assert result is not None and result.success, result
+    # 5 mm of cable = 5 turnbuckle revolutions = 50 motor revolutions: the last Set_Input_Pos.
+    assert drives.axis(0).input_pos == pytest.approx(50.0, abs=1e-4)
+    # Success is declared within travel_tolerance_m (0.2 mm = 2 motor revolutions) ...
+    assert result.cable_travel_m == pytest.approx(0.005, abs=0.0002)
+    # ... and the drive then settles on the target.
+    assert ros_probe.wait_until(lambda: abs(drives.axis(0).pos - 50.0) < 0.05, 5.0)
+    assert drives.axis(1).pos == pytest.approx(0.0, abs=0.01)
+    assert ros_probe.wait_until(lambda: bool(joints), 5.0)
+    left = dict(zip(joints[-1].name, joints[-1].position, strict=True))['left_turnbuckle']
+    assert left == pytest.approx(5 * 2 * math.pi, abs=0.4)  # 5 turnbuckle revolutions in rad
+
+
+def test_a_travel_target_beyond_the_limit_is_refused_before_any_frame(
+        bus: tuple[ODriveEmulator, PtyServer], turnbuckles: Any, ros_probe: Any) -> None:
+    drives, _ = bus
+    result = move(ros_probe, 'left', 0.05)
+    assert result is not None and not result.success
+    assert result.message == ("finger 'left': travel 0.05 m outside the limits [0.0, 0.02] m; "
+                              'nothing sent')
+    assert drives.axis(0).state == 1  # still IDLE: the refused goal never armed the axis
+    assert drives.axis(0).input_pos == 0.0  # and no Set_Input_Pos reached it
+
+
+def test_a_dropped_axis_is_reported_silent_and_the_safe_state_is_idle(
+        bus: tuple[ODriveEmulator, PtyServer], turnbuckles: Any, ros_probe: Any) -> None:
+    from jamming_interfaces.msg import Connection
+
+    from jamming_control.nodes.driver_base import LATCHED_QOS
+
+    drives, _ = bus
+    connections = ros_probe.collect(Connection, f'/{NODE}/connection', LATCHED_QOS)
+    assert move(ros_probe, 'right', 0.002).success
+    assert drives.axis(1).state == 8  # closed loop while moving
+    drives.drop_node(1)
+    assert ros_probe.wait_until(
+        lambda: bool(connections) and connections[-1].state == Connection.STATE_SILENT, 10.0)
+    assert connections[-1].detail == 'no heartbeat from right (node 1)'
+    drives.drop_node(1, dropped=False)
+    assert ros_probe.wait_until(
+        lambda: connections[-1].state == Connection.STATE_CONNECTED, 10.0)
