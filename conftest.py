@@ -16,7 +16,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent / 'tests'))
 
-import harness  # noqa: E402  (the tests/ folder is put on sys.path just above)
+import harness
 
 _LEASE: harness.DomainLease | None = None
 

@@ -28,7 +28,7 @@ def _replacement(path: str, python_include: str, numpy_include: str) -> str:
 
 def fix(prefix: Path) -> int:
     """Rewrite every export file under ``prefix/share``; return how many files changed."""
-    import numpy  # imported late: only this script needs it, and only inside the venv
+    import numpy  # noqa: PLC0415  (only this script needs numpy, and only inside the venv)
 
     python_include = sysconfig.get_paths()['include']
     numpy_include = numpy.get_include()

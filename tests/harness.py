@@ -8,6 +8,7 @@ are stopped by pid (SIGINT, then SIGTERM, then SIGKILL) at teardown.
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import os
 import random
@@ -66,8 +67,9 @@ def lease_domain(low: int = 120, high: int = 230) -> DomainLease:
 
 def package_prefix(package: str) -> Path:
     """Resolve the install prefix of ``package`` through the ament index on AMENT_PREFIX_PATH."""
+    index = 'share/ament_index/resource_index/packages'
     for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
-        if prefix and (Path(prefix) / 'share/ament_index/resource_index/packages' / package).is_file():
+        if prefix and (Path(prefix) / index / package).is_file():
             return Path(prefix)
     raise HarnessError(f"package '{package}' is not in the ament index on AMENT_PREFIX_PATH "
                        '(source scripts/env.sh after make setup)')
@@ -120,10 +122,8 @@ class RosProcess:
                 self.process.wait(wait)
             except subprocess.TimeoutExpired:
                 continue
-        try:  # children left in the group (should be none)
-            os.killpg(self.pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            pass
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(self.pid, signal.SIGKILL)  # children left in the group (should be none)
         return self.process.poll()
 
 

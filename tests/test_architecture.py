@@ -40,7 +40,7 @@ def imported_names(path: Path) -> set[str]:
     return names
 
 
-BLOCKER = '''
+BLOCKER = """
 import importlib, importlib.abc, sys
 class Block(importlib.abc.MetaPathFinder):
     def find_spec(self, name, path=None, target=None):
@@ -51,7 +51,7 @@ sys.meta_path.insert(0, Block())
 for module in sys.argv[1:]:
     importlib.import_module(module)
 print(len(sys.argv) - 1)
-'''
+"""
 
 
 def test_the_pure_module_list_covers_the_model_codecs_and_state_machine() -> None:
@@ -65,14 +65,15 @@ def test_every_pure_module_imports_with_rclpy_blocked() -> None:
     modules = pure_modules()
     env_path = f"{ROOT / 'src/jamming_control'}:{ROOT / 'src/jamming_sim'}"
     result = subprocess.run(
-        [sys.executable, '-c', BLOCKER, *modules], capture_output=True, text=True,
+        [sys.executable, '-c', BLOCKER, *modules], check=False, capture_output=True, text=True,
         env={'PYTHONPATH': env_path, 'PATH': '/usr/bin:/bin', 'MPLBACKEND': 'Agg'}, timeout=120)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == str(len(modules))
 
 
 def test_the_blocker_really_refuses_rclpy() -> None:
-    result = subprocess.run([sys.executable, '-c', BLOCKER, 'rclpy'], capture_output=True,
+    result = subprocess.run([sys.executable, '-c', BLOCKER, 'rclpy'], check=False,
+                            capture_output=True,
                             text=True, timeout=60)
     assert result.returncode != 0
     assert 'rclpy is blocked: pure modules must not import ROS' in result.stderr

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import pytest
-
 from jamming_control.devices.cable_motion import ContactDetector, ContactSettings, TravelRamp
 from jamming_control.errors import ConfigError, LimitError
 
@@ -37,7 +36,7 @@ def test_a_ramp_with_a_nan_goal_or_zero_speed_is_refused() -> None:
     ramp = TravelRamp()
     with pytest.raises(LimitError, match='travel ramp goal_m must be finite, got nan'):
         ramp.start(0.0, math.nan, 0.01)
-    with pytest.raises(LimitError, match='travel ramp speed must be positive, got 0.0 m/s'):
+    with pytest.raises(LimitError, match=r'travel ramp speed must be positive, got 0\.0 m/s'):
         ramp.start(0.0, 0.01, 0.0)
 
 

@@ -7,7 +7,6 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
-
 from jamming_sim.emulators.alicat import AlicatEmulator
 from jamming_sim.emulators.pty_server import PtyServer
 
@@ -85,9 +84,9 @@ def test_out_of_range_and_nan_setpoints_are_refused_with_the_reason_and_nothing_
 def test_an_unplugged_regulator_is_reported_and_refuses_commands_until_replugged(
         emulator: tuple[AlicatEmulator, PtyServer], regulator: Any, ros_probe: Any) -> None:
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-    from jamming_interfaces.msg import Connection
-
     from jamming_control.nodes.driver_base import LATCHED_QOS
+
+    from jamming_interfaces.msg import Connection
 
     device, server = emulator
     connections = ros_probe.collect(Connection, f'/{NODE}/connection', LATCHED_QOS)

@@ -7,7 +7,6 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
-
 from jamming_sim.emulators.odrive import ODriveEmulator
 from jamming_sim.emulators.pty_server import PtyServer
 from jamming_sim.emulators.slcan import SlcanAdapter
@@ -37,7 +36,8 @@ def turnbuckles(bus: tuple[ODriveEmulator, PtyServer], ros_run: Callable[..., An
             '-p', 'finger_names:=[left, right]']
     for name, node_id in (('left', 0), ('right', 1)):
         args += ['-p', f'fingers.{name}.node_id:={node_id}',
-                 '-p', f'fingers.{name}.lead_m:={LEAD_M}', '-p', f'fingers.{name}.gear_ratio:={GEAR}',
+                 '-p', f'fingers.{name}.lead_m:={LEAD_M}',
+                 '-p', f'fingers.{name}.gear_ratio:={GEAR}',
                  '-p', f'fingers.{name}.travel_max_m:=0.02',
                  '-p', f'fingers.{name}.vel_limit_rev_s:=50.0',
                  '-p', f'fingers.{name}.max_speed_m_s:=0.004']
@@ -47,8 +47,9 @@ def turnbuckles(bus: tuple[ODriveEmulator, PtyServer], ros_run: Callable[..., An
 
 
 def move(probe: Any, finger: str, travel_m: float, timeout: float = 15.0) -> Any:
-    from jamming_interfaces.action import MoveCable
     from rclpy.action import ActionClient
+
+    from jamming_interfaces.action import MoveCable
 
     client = ActionClient(probe.node, MoveCable, f'/{NODE}/move_cable')
     try:
@@ -100,9 +101,9 @@ def test_a_travel_target_beyond_the_limit_is_refused_before_any_frame(
 
 def test_a_dropped_axis_is_reported_silent_and_the_safe_state_is_idle(
         bus: tuple[ODriveEmulator, PtyServer], turnbuckles: Any, ros_probe: Any) -> None:
-    from jamming_interfaces.msg import Connection
-
     from jamming_control.nodes.driver_base import LATCHED_QOS
+
+    from jamming_interfaces.msg import Connection
 
     drives, _ = bus
     connections = ros_probe.collect(Connection, f'/{NODE}/connection', LATCHED_QOS)

@@ -6,7 +6,6 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
-
 from jamming_sim.emulators.numato import NumatoEmulator
 from jamming_sim.emulators.pty_server import PtyServer
 

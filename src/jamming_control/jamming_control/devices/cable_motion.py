@@ -1,4 +1,4 @@
-"""Cable motion helpers for the turnbuckle drives: a rate-limited travel ramp and contact detection.
+"""Cable motion for the turnbuckle drives: a rate-limited travel ramp and contact detection.
 
 Pure and clock-injected: the turnbuckle node calls them from its control timer. Units: metres,
 newtons, seconds.

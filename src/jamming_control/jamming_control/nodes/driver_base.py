@@ -29,7 +29,6 @@ from typing import Any
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from jamming_interfaces.msg import Connection
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.executors import (
@@ -44,6 +43,7 @@ from std_msgs.msg import Header
 from jamming_control.devices.transport import ConnectionState
 from jamming_control.errors import JammingControlError
 from jamming_control.nodes.params import Params
+from jamming_interfaces.msg import Connection
 
 #: QoS of latched state topics: late subscribers get the last message at once.
 LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,

@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import math
 
-from jamming_interfaces.msg import Connection, LineState
-from jamming_interfaces.srv import SetLinePressure
 from sensor_msgs.msg import FluidPressure
 from std_msgs.msg import Header
 from std_srvs.srv import SetBool
@@ -29,6 +27,8 @@ from jamming_control.devices.transport import ConnectionState, SerialOpener, Ser
 from jamming_control.devices.units import STANDARD_ATMOSPHERE_PA
 from jamming_control.errors import ConfigError
 from jamming_control.nodes.driver_base import DriverNode, LinkReport, connection_code, run_node
+from jamming_interfaces.msg import Connection, LineState
+from jamming_interfaces.srv import SetLinePressure
 
 _KINDS = {'vacuum': LineState.KIND_VACUUM, 'pressure': LineState.KIND_PRESSURE}
 

@@ -22,6 +22,7 @@ with bounded backoff and the axes stay disarmed until the next command.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
@@ -29,8 +30,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import can
-from jamming_interfaces.action import MoveCable
-from jamming_interfaces.msg import CableState, CableTarget, Connection
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from sensor_msgs.msg import JointState
@@ -43,6 +42,8 @@ from jamming_control.devices.odrive_codec import ControlMode
 from jamming_control.devices.transport import Backoff, ConnectionState, Reconnector
 from jamming_control.errors import ConfigError, JammingControlError, LimitError
 from jamming_control.nodes.driver_base import DriverNode, LinkReport, connection_code, run_node
+from jamming_interfaces.action import MoveCable
+from jamming_interfaces.msg import CableState, CableTarget, Connection
 
 
 @dataclass
@@ -180,10 +181,9 @@ class TurnbuckleNode(DriverNode):
         if self.driver is not None:
             self.driver.close()
         if self.bus is not None:
-            try:
+            # The adapter may be gone already; then there is nothing left to release.
+            with contextlib.suppress(can.CanError, OSError):
                 self.bus.shutdown()
-            except (can.CanError, OSError):
-                pass  # the adapter is gone already; nothing left to release
             self.bus = None
 
     def device_poll(self) -> None:
@@ -235,10 +235,8 @@ class TurnbuckleNode(DriverNode):
             return
         old, self.bus = self.bus, bus
         if old is not None:
-            try:
+            with contextlib.suppress(can.CanError, OSError):  # the failed adapter may refuse
                 old.shutdown()
-            except (can.CanError, OSError):
-                pass  # the failed adapter may refuse even this
         self.driver.replace_bus(bus)
         self.reconnector.succeeded()
         self.get_logger().info('CAN bus reopened; axes stay disarmed until the next command')

@@ -15,14 +15,14 @@ Parameters: ``port``, ``relay_count``, ``line_names`` and per line ``lines.<name
 
 from __future__ import annotations
 
-from jamming_interfaces.msg import Connection, LineState, ValveBankState, ValveState
-from jamming_interfaces.srv import SetValveState
 from std_msgs.msg import Header
 
 from jamming_control.devices import numato_driver as numato
 from jamming_control.devices.transport import ConnectionState, SerialOpener, SerialSettings
 from jamming_control.errors import ConfigError, JammingControlError
 from jamming_control.nodes.driver_base import DriverNode, LinkReport, connection_code, run_node
+from jamming_interfaces.msg import Connection, LineState, ValveBankState, ValveState
+from jamming_interfaces.srv import SetValveState
 
 TO_MSG = {numato.LineState.PRESSURIZE: LineState.VALVE_PRESSURIZE,
           numato.LineState.HOLD: LineState.VALVE_HOLD,
