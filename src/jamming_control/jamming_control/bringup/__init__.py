@@ -1,0 +1,1 @@
+"""Bring-up: parameter files from the rig description, process supervision for `jamming up`."""
