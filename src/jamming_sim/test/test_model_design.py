@@ -1,0 +1,76 @@
+"""Design inverse: designs meeting targets, and clear reasons when none can."""
+
+from __future__ import annotations
+
+import pytest
+from jamming_sim.errors import InfeasibleDesignError, ModelInputError
+from jamming_sim.model import COPY_PAPER, DesignProblem, DesignTargets, Support, inverse_design
+
+STRIP = DesignProblem(COPY_PAPER, 1e-4, 0.13, Support.THREE_POINT, width=0.05, length=0.25)
+
+
+def test_a_stiffness_ratio_of_100_needs_at_least_ten_layers() -> None:
+    designs = inverse_design(STRIP, DesignTargets(min_stiffness_ratio=100, max_layers=12))
+    assert [d.layers for d in designs] == [10, 11, 12]
+    assert designs[0].stiffness_ratio == 100
+
+
+def test_the_vacuum_returned_is_the_least_that_meets_the_slip_load() -> None:
+    designs = inverse_design(STRIP, DesignTargets(min_slip_load=5.0, max_layers=20))
+    by_n = {d.layers: d for d in designs}
+    # F1 = 4 mu P n b h / 3  ->  P = 3 F / (4 mu n b h)
+    assert by_n[20].vacuum == pytest.approx(3 * 5.0 / (4 * 0.65 * 20 * 0.05 * 1e-4), rel=1e-9)
+    assert by_n[20].first_slip_load == pytest.approx(5.0)
+    assert min(by_n) == 12  # n = 11 would need 104.9 kPa, above ambient
+
+
+def test_a_free_width_is_chosen_as_small_as_the_targets_allow() -> None:
+    problem = DesignProblem(COPY_PAPER, 1e-4, 0.13, width_range=(0.01, 0.05))
+    (d,) = inverse_design(
+        problem,
+        DesignTargets(
+            min_slip_load=5.0, max_vacuum=80_000.0, max_layers=15, min_stiffness_ratio=225
+        ),
+    )
+    assert d.width == pytest.approx(3 * 5.0 / (4 * 0.65 * 15 * 80_000.0 * 1e-4))
+    assert d.vacuum == pytest.approx(80_000.0)
+
+
+def test_a_slip_load_beyond_one_atmosphere_is_reported_as_infeasible() -> None:
+    with pytest.raises(
+        InfeasibleDesignError,
+        match=r'^No design up to n = 20 layers: min_slip_load needs a vacuum of 230.8 kPa at '
+        r'width 50 mm, above the 101.3 kPa of the ambient pressure',
+    ):
+        # P = 3 F / (4 mu n b h) = 3 * 20 / (4 * 0.65 * 20 * 0.05 * 1e-4) = 230.8 kPa at n = 20
+        inverse_design(STRIP, DesignTargets(min_slip_load=20.0, max_layers=20))
+
+
+def test_a_ratio_needing_too_many_layers_is_reported() -> None:
+    with pytest.raises(InfeasibleDesignError, match=r'^min_stiffness_ratio 1000 needs n >= 32'):
+        inverse_design(STRIP, DesignTargets(min_stiffness_ratio=1000, max_thickness=0.002))
+
+
+def test_conflicting_stiffness_targets_are_reported() -> None:
+    problem = DesignProblem(COPY_PAPER, 1e-4, 0.13, width_range=(0.001, 0.1))
+    with pytest.raises(InfeasibleDesignError, match=r'min_jammed_stiffness 1e\+06 needs a width'):
+        inverse_design(
+            problem,
+            DesignTargets(min_jammed_stiffness=1e6, max_unjammed_stiffness=1.0, max_layers=5),
+        )
+
+
+def test_a_two_layer_cantilever_damping_target_uses_the_exact_mu_p_b_h() -> None:
+    problem = DesignProblem(COPY_PAPER, 1e-4, 0.25, Support.CANTILEVER_UDL, width=0.05)
+    designs = inverse_design(problem, DesignTargets(min_damping=0.2, max_layers=3))
+    assert designs[0].layers == 2
+    assert designs[0].vacuum == pytest.approx(0.2 / (0.65 * 0.05 * 1e-4))
+    assert not designs[0].damping_is_estimate
+    assert designs[1].damping_is_estimate
+
+
+def test_a_maximum_vacuum_above_ambient_is_a_model_input_error() -> None:
+    with pytest.raises(ModelInputError, match=r'^max_vacuum of 150 kPa is above the 101.325 kPa'):
+        DesignTargets(max_vacuum=150_000.0)
+    with pytest.raises(ModelInputError, match=r'^give exactly one of width or width_range'):
+        DesignProblem(COPY_PAPER, 1e-4, 0.13)
