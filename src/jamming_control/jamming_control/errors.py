@@ -38,3 +38,27 @@ class ProtocolError(DeviceError):
 
 class CommandRejectedError(DeviceError):
     """The device understood the frame but refused it (e.g. an Alicat ``?`` reply)."""
+
+
+class StateError(JammingControlError):
+    """The command is not valid in the current state (e.g. an axis not armed); nothing was sent."""
+
+
+class BagError(JammingControlError):
+    """A bag could not be written, read, recovered or played back (names the file and why)."""
+
+
+class BagWriteError(BagError):
+    """Writing a bag failed (unwritable path, disk full, closed writer); what was written stays."""
+
+
+class BagFormatError(BagError):
+    """A file is not a readable bag: foreign, corrupt, truncated or of an unsupported layout."""
+
+
+class MessageDefinitionError(BagError):
+    """A message type's installed interface definition could not be found or understood."""
+
+
+class BagUsageError(BagError, ValueError):
+    """A bag API was called with an argument it refuses (unknown topic, bad rate, ...)."""

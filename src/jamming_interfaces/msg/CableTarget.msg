@@ -2,6 +2,8 @@
 
 uint8 MODE_TRAVEL=0     # go to target_travel_m
 uint8 MODE_TENSION=1    # regulate the cable tension to target_tension_n
+uint8 MODE_STOP=2       # stop at once and hold the cable where it is (targets ignored)
+uint8 MODE_IDLE=3       # disarm the axis: IDLE, no torque (targets ignored)
 
 string finger
 uint8 mode

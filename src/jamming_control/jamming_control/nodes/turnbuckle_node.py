@@ -343,6 +343,15 @@ class TurnbuckleNode(DriverNode):
                 except JammingControlError as error:
                     self.get_logger().warning(f'{name}: hold failed: {error}')
 
+    def idle(self, name: str) -> None:
+        """Disarm a finger's axis (IDLE, no torque). :raises JammingControlError."""
+        motion = self._finger(name)
+        with self.lock:
+            motion.mode = 'idle'
+            motion.ramp.active = False
+        assert self.driver is not None
+        self.driver.disarm(name)
+
     def _armed(self, name: str, mode: ControlMode) -> odrive.AxisSnapshot:
         assert self.driver is not None
         snap = self.driver.snapshots()[name]
@@ -365,8 +374,14 @@ class TurnbuckleNode(DriverNode):
             if msg.mode == CableTarget.MODE_TENSION:
                 self.start_tension(msg.finger, msg.target_tension_n)
                 return f'{msg.finger}: tension {msg.target_tension_n} N'
-            raise ConfigError(f'unknown CableTarget mode {msg.mode}: use 0 (TRAVEL) or 1 '
-                              '(TENSION)')
+            if msg.mode == CableTarget.MODE_STOP:
+                self.stop(msg.finger)
+                return f'{msg.finger}: stopped'
+            if msg.mode == CableTarget.MODE_IDLE:
+                self.idle(msg.finger)
+                return f'{msg.finger}: idle'
+            raise ConfigError(f'unknown CableTarget mode {msg.mode}: use 0 (TRAVEL), 1 '
+                              '(TENSION), 2 (STOP) or 3 (IDLE)')
 
         self.guarded(apply)
 

@@ -1,0 +1,442 @@
+"""Valve manifold on a Numato-style USB relay board, over an injected serial transport.
+
+Each named line has two normally closed valves on two relay channels: inlet (source to chamber)
+and exhaust (chamber to atmosphere). :class:`LineState` PRESSURIZE = inlet open, HOLD = both
+closed, VENT = exhaust open. Both valves of a line open at once is impossible by construction:
+the driver only switches a relay on right after reading back, in the same locked transaction,
+that the partner relay is off; a transition therefore always closes before it opens. Every
+state the driver reports is read back from the board, never assumed.
+
+Thread-safety: public methods hold one internal lock (one command in flight); calls serialise.
+A call blocks at most a few ``command_timeout_s`` (``set_state`` sends up to four commands).
+Link loss (port error or ``silence_limit`` consecutive timeouts) moves the driver to LOST:
+commands raise :class:`NotConnectedError` at once (never queued) and :meth:`poll` reconnects with
+bounded backoff. Nothing is replayed after a reconnect; the board keeps (or, after a power
+cycle, resets) its relays and the first poll reports what it reads.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from enum import Enum
+
+from jamming_control.devices import numato_codec as codec
+from jamming_control.devices.alicat_driver import LinkCounters
+from jamming_control.devices.transport import (
+    SERIAL_LINK_ERRORS,
+    Backoff,
+    Clock,
+    ConnectionState,
+    Reconnector,
+    SerialPort,
+)
+from jamming_control.errors import (
+    ConfigError,
+    DeviceError,
+    DeviceTimeoutError,
+    NotConnectedError,
+    ProtocolError,
+)
+
+
+class LineState(Enum):
+    """Commanded / read-back state of one line."""
+
+    PRESSURIZE = 'pressurize'
+    HOLD = 'hold'
+    VENT = 'vent'
+
+
+@dataclass(frozen=True)
+class ValveLine:
+    """A named line and the relay channels of its inlet and exhaust valves."""
+
+    name: str
+    inlet_channel: int
+    exhaust_channel: int
+
+
+@dataclass(frozen=True)
+class LineReadback:
+    """What the board reports for one line."""
+
+    name: str
+    inlet_open: bool
+    exhaust_open: bool
+
+    @property
+    def state(self) -> LineState:
+        """The state the two relays show.
+
+        :raises DeviceError: both valves read open (only possible if something else drives the
+            board); the driver closes both when it sees this.
+        """
+        if self.inlet_open and self.exhaust_open:
+            raise DeviceError(f'valve line {self.name!r}: inlet and exhaust both read open')
+        if self.inlet_open:
+            return LineState.PRESSURIZE
+        if self.exhaust_open:
+            return LineState.VENT
+        return LineState.HOLD
+
+
+def _lines_from(
+    lines: Mapping[str, tuple[int, int]] | Sequence[ValveLine], relay_count: int
+) -> dict[str, ValveLine]:
+    items = (
+        [ValveLine(k, v[0], v[1]) for k, v in lines.items()]
+        if isinstance(lines, Mapping)
+        else list(lines)
+    )
+    if not items:
+        raise ConfigError('valve manifold needs at least one line')
+    result: dict[str, ValveLine] = {}
+    used: dict[int, str] = {}
+    for line in items:
+        if not line.name:
+            raise ConfigError('valve line names must not be empty')
+        if line.name in result:
+            raise ConfigError(f'valve line {line.name!r} is configured twice')
+        for role, ch in (('inlet', line.inlet_channel), ('exhaust', line.exhaust_channel)):
+            if not isinstance(ch, int) or not 0 <= ch < relay_count:
+                raise ConfigError(
+                    f'valve line {line.name!r}: {role} channel {ch!r} outside [0, {relay_count})'
+                )
+            if ch in used:
+                raise ConfigError(
+                    f'valve line {line.name!r}: {role} channel {ch} already used by line '
+                    f'{used[ch]!r}'
+                )
+            used[ch] = line.name
+        result[line.name] = line
+    return result
+
+
+class ValveManifold:
+    """The valve lines of one relay board (see the module docstring for the contract).
+
+    :param opener: returns an open serial port; called by :meth:`open` and on reconnects.
+    :param lines: ``{name: (inlet_channel, exhaust_channel)}`` or :class:`ValveLine` items;
+        every channel used once.
+    :param relay_count: relays on the board (8, 16, 32 ...).
+    :raises ConfigError: invalid configuration (no I/O in the constructor).
+    """
+
+    def __init__(
+        self,
+        opener: Callable[[], SerialPort],
+        lines: Mapping[str, tuple[int, int]] | Sequence[ValveLine],
+        *,
+        relay_count: int = 8,
+        command_timeout_s: float = 0.2,
+        silence_limit: int = 2,
+        backoff: Backoff | None = None,
+        clock: Clock = time.monotonic,
+        name: str = 'valves',
+    ) -> None:
+        if not 1 <= relay_count <= codec.MAX_CHANNELS:
+            raise ConfigError(
+                f'relay_count must be in [1, {codec.MAX_CHANNELS}], got {relay_count}'
+            )
+        if not (math.isfinite(command_timeout_s) and command_timeout_s > 0.0):
+            raise ConfigError(f'command_timeout_s must be positive, got {command_timeout_s}')
+        if silence_limit < 1:
+            raise ConfigError(f'silence_limit must be >= 1, got {silence_limit}')
+        self.lines = _lines_from(lines, relay_count)
+        self.relay_count = relay_count
+        self.command_timeout_s = command_timeout_s
+        self.silence_limit = silence_limit
+        self.name = name
+        self._opener = opener
+        self._clock = clock
+        self._lock = threading.RLock()
+        self._port: SerialPort | None = None
+        self._state = ConnectionState.CLOSED
+        self._reconnector = Reconnector(backoff, clock)
+        self._consecutive_timeouts = 0
+        self._needs_resync = True
+        self._counters = LinkCounters()
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def connection_state(self) -> ConnectionState:
+        """CLOSED, CONNECTED or LOST (reconnecting)."""
+        return self._state
+
+    @property
+    def counters(self) -> LinkCounters:
+        """A snapshot of the link counters."""
+        with self._lock:
+            return self._counters
+
+    @property
+    def last_error(self) -> str:
+        """Why the link was lost or the last reconnect failed."""
+        return self._reconnector.last_error
+
+    # ------------------------------------------------------------------ lifecycle
+    def open(self) -> dict[str, LineReadback]:
+        """Open the port, clear partial input with a lone CR, read every line's state.
+
+        :raises NotConnectedError / DeviceTimeoutError / ProtocolError: the driver is then LOST
+            and :meth:`poll` keeps retrying.
+        :raises DeviceError: a line read both valves open (both were then commanded closed).
+        """
+        with self._lock:
+            self._state = ConnectionState.LOST
+            self._reconnector.lost('opening')
+            return self._connect()
+
+    def close(self) -> None:
+        """Close the port (idempotent). The relays keep their state."""
+        with self._lock:
+            self._drop_port()
+            self._state = ConnectionState.CLOSED
+
+    def __enter__(self) -> ValveManifold:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ commands
+    def poll(self) -> dict[str, LineReadback]:
+        """Read every line's state; reconnects first when LOST and the backoff allows.
+
+        :raises NotConnectedError / DeviceTimeoutError / ProtocolError / DeviceError.
+        """
+        with self._lock:
+            if self._state is ConnectionState.LOST:
+                if not self._reconnector.due():
+                    raise self._not_connected()
+                return self._connect()
+            self._require_connected()
+            return self._read_states_locked()
+
+    def read_states(self) -> dict[str, LineReadback]:
+        """Read every line's state from the board (one ``relay readall``).
+
+        :raises NotConnectedError / DeviceTimeoutError / ProtocolError / DeviceError.
+        """
+        with self._lock:
+            self._require_connected()
+            return self._read_states_locked()
+
+    def set_state(self, line: str, state: LineState) -> LineReadback:
+        """Drive ``line`` to ``state``, closing before opening, and return the read-back.
+
+        :raises ConfigError: unknown line name or state (nothing sent).
+        :raises NotConnectedError: link not connected (nothing sent, nothing queued).
+        :raises DeviceError: the partner valve did not read closed, so the opening was not sent;
+            or the read-back differs from ``state``.
+        :raises DeviceTimeoutError / ProtocolError: as for :meth:`poll`.
+        """
+        valve_line = self._line(line)
+        if not isinstance(state, LineState):
+            raise ConfigError(f'valve state must be a LineState, got {state!r}')
+        with self._lock:
+            self._require_connected()
+            inlet, exhaust = valve_line.inlet_channel, valve_line.exhaust_channel
+            if state is LineState.HOLD:
+                self._switch(inlet, on=False)
+                self._switch(exhaust, on=False)
+            else:
+                to_open, to_close = (
+                    (inlet, exhaust) if state is LineState.PRESSURIZE else (exhaust, inlet)
+                )
+                self._switch(to_close, on=False)
+                if self._read_relay(to_close):
+                    raise DeviceError(
+                        f"valve line {line!r}: relay {to_close} still reads on after 'off'; "
+                        f"not opening relay {to_open}"
+                    )
+                self._switch(to_open, on=True)
+            readback = self._read_states_locked()[line]
+            if readback.state is not state:
+                raise DeviceError(
+                    f'valve line {line!r}: commanded {state.value}, board reads '
+                    f'{readback.state.value}'
+                )
+            return readback
+
+    def hold_all(self) -> dict[str, LineReadback]:
+        """Close every valve of every line (all lines HOLD) and read back.
+
+        :raises NotConnectedError / DeviceTimeoutError / ProtocolError / DeviceError.
+        """
+        with self._lock:
+            self._require_connected()
+            for valve_line in self.lines.values():
+                self._switch(valve_line.inlet_channel, on=False)
+                self._switch(valve_line.exhaust_channel, on=False)
+            return self._read_states_locked()
+
+    # ------------------------------------------------------------------ internals
+    def _line(self, line: str) -> ValveLine:
+        try:
+            return self.lines[line]
+        except KeyError:
+            known = ', '.join(sorted(self.lines))
+            raise ConfigError(f'unknown valve line {line!r}; known lines: {known}') from None
+
+    def _count(self, **increments: int) -> None:
+        c = self._counters
+        self._counters = replace(c, **{k: getattr(c, k) + v for k, v in increments.items()})
+
+    def _not_connected(self) -> NotConnectedError:
+        if self._state is ConnectionState.CLOSED:
+            return NotConnectedError(f'{self.name}: not open; command rejected')
+        wait = self._reconnector.seconds_until_attempt()
+        return NotConnectedError(
+            f'{self.name}: link lost ({self._reconnector.last_error}); reconnecting, next attempt '
+            f'in {wait:.2f} s; command rejected, not queued'
+        )
+
+    def _require_connected(self) -> None:
+        if self._state is not ConnectionState.CONNECTED or self._port is None:
+            raise self._not_connected()
+
+    def _drop_port(self) -> None:
+        port, self._port = self._port, None
+        if port is not None:
+            with contextlib.suppress(*SERIAL_LINK_ERRORS):
+                port.close()  # the port may be gone already; closing is best effort
+
+    def _lose(self, reason: str) -> None:
+        self._drop_port()
+        if self._state is ConnectionState.CONNECTED:
+            self._count(link_losses=1)
+        self._state = ConnectionState.LOST
+        self._reconnector.lost(reason)
+        self._consecutive_timeouts = 0
+
+    def _connect(self) -> dict[str, LineReadback]:
+        self._drop_port()
+        try:
+            self._port = self._opener()
+        except NotConnectedError as exc:
+            self._reconnector.failed(str(exc))
+            raise self._not_connected() from exc
+        had_losses = self._counters.link_losses > 0
+        self._state = ConnectionState.CONNECTED
+        self._needs_resync = True
+        try:
+            states = self._read_states_locked()
+        except (DeviceTimeoutError, ProtocolError, NotConnectedError) as exc:
+            self._drop_port()
+            self._state = ConnectionState.LOST
+            self._reconnector.failed(f'probe failed: {exc}')
+            raise
+        self._reconnector.succeeded()
+        if had_losses:
+            self._count(reconnects=1)
+        return states
+
+    def _port_or_raise(self) -> SerialPort:
+        if self._port is None:
+            raise self._not_connected()
+        return self._port
+
+    def _resync(self, port: SerialPort) -> None:
+        """Send a lone CR (clears partial input), swallow its echo and prompt."""
+        port.timeout = self.command_timeout_s
+        port.write(codec.CR)
+        port.read_until(codec.PROMPT)
+        stale = port.in_waiting
+        if stale:
+            port.reset_input_buffer()
+            self._count(stale_bytes_discarded=stale)
+        self._needs_resync = False
+
+    def _command(self, text: str) -> str:
+        """Send one command, return its value line. Lock held by the caller."""
+        port = self._port_or_raise()
+        frame = codec.encode(text)
+        self._count(commands=1)
+        try:
+            if self._needs_resync:
+                self._resync(port)
+            stale = port.in_waiting
+            if stale:
+                port.reset_input_buffer()
+                self._count(stale_bytes_discarded=stale)
+            port.timeout = self.command_timeout_s
+            port.write(frame)
+            raw = port.read_until(codec.PROMPT)
+        except SERIAL_LINK_ERRORS as exc:
+            self._lose(f'port error: {exc}')
+            raise NotConnectedError(
+                f'{self.name}: port lost during {text!r} ({exc}); command rejected'
+            ) from exc
+        if not raw.endswith(codec.PROMPT):
+            self._needs_resync = True
+            self._count(timeouts=1)
+            self._consecutive_timeouts += 1
+            if raw:
+                self._count(garbage_replies=1)
+            if self._consecutive_timeouts >= self.silence_limit:
+                self._lose(f'board silent for {self._consecutive_timeouts} commands')
+            if raw:
+                raise ProtocolError(f'{self.name}: truncated reply {raw!r} to {text!r}')
+            raise DeviceTimeoutError(
+                f'{self.name}: no reply to {text!r} within {self.command_timeout_s} s'
+            )
+        self._consecutive_timeouts = 0
+        try:
+            reply = codec.parse_reply(text, raw)
+        except ProtocolError as exc:
+            self._needs_resync = True
+            self._count(garbage_replies=1)
+            raise ProtocolError(f'{self.name}: {exc}') from exc
+        self._count(replies=1)
+        return reply.value
+
+    def _switch(self, channel: int, *, on: bool) -> None:
+        text = (codec.relay_on if on else codec.relay_off)(channel, self.relay_count)
+        value = self._command(text)
+        if value:
+            self._count(garbage_replies=1)
+            raise ProtocolError(f'{self.name}: unexpected value {value!r} after {text!r}')
+
+    def _read_relay(self, channel: int) -> bool:
+        text = codec.relay_read(channel, self.relay_count)
+        value = self._command(text)
+        try:
+            return codec.parse_on_off(value, text)
+        except ProtocolError:
+            self._count(garbage_replies=1)
+            raise
+
+    def _read_states_locked(self) -> dict[str, LineReadback]:
+        text = codec.relay_readall()
+        value = self._command(text)
+        try:
+            mask = codec.parse_mask(value, self.relay_count, text)
+        except ProtocolError:
+            self._count(garbage_replies=1)
+            raise
+        result = {
+            name: LineReadback(
+                name=name,
+                inlet_open=bool(mask >> line.inlet_channel & 1),
+                exhaust_open=bool(mask >> line.exhaust_channel & 1),
+            )
+            for name, line in self.lines.items()
+        }
+        both = [r for r in result.values() if r.inlet_open and r.exhaust_open]
+        if both:
+            for r in both:
+                line = self.lines[r.name]
+                self._switch(line.inlet_channel, on=False)
+                self._switch(line.exhaust_channel, on=False)
+            names = ', '.join(r.name for r in both)
+            raise DeviceError(
+                f'{self.name}: line(s) {names} read both valves open; both were commanded closed'
+            )
+        return result

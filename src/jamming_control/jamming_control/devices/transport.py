@@ -1,0 +1,192 @@
+"""Serial transports and a reconnect helper shared by the device drivers.
+
+Ports are opened through :func:`serial.serial_for_url`, so ``loop://``, ``/dev/ttyUSB0``, a
+pseudo-terminal path and ``rfc2217://host:port`` all work. :class:`Reconnector` is a
+non-blocking bounded exponential backoff that a ROS timer (or a driver's ``poll()``) calls; it
+never sleeps.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from enum import Enum
+from typing import Protocol
+
+import serial
+
+from jamming_control.errors import ConfigError, NotConnectedError
+
+Clock = Callable[[], float]
+
+#: Exceptions a serial port raises when the link itself fails (unplugged, EIO ...).
+SERIAL_LINK_ERRORS: tuple[type[BaseException], ...] = (serial.SerialException, OSError)
+
+
+class SerialPort(Protocol):
+    """The part of :class:`serial.SerialBase` the drivers use (what ``serial_for_url`` returns)."""
+
+    timeout: float | None
+
+    @property
+    def in_waiting(self) -> int:
+        """Bytes waiting in the input buffer."""
+        ...
+
+    def write(self, data: bytes, /) -> int | None:
+        """Write ``data``; raises a serial/OS error when the link failed."""
+        ...
+
+    def read(self, size: int = 1, /) -> bytes:
+        """Read up to ``size`` bytes within ``timeout``."""
+        ...
+
+    def read_until(self, expected: bytes = ..., size: int | None = ..., /) -> bytes:
+        """Read until ``expected`` or ``timeout``; a result without ``expected`` timed out."""
+        ...
+
+    def reset_input_buffer(self) -> None:
+        """Discard pending input."""
+        ...
+
+    def close(self) -> None:
+        """Close the port."""
+        ...
+
+
+class ConnectionState(Enum):
+    """Connection state of a driver as a node reports it."""
+
+    CLOSED = 'closed'  # never opened, or closed on request
+    CONNECTED = 'connected'  # port open and the device answered recently
+    LOST = 'lost'  # port vanished or the device went silent; reconnecting with backoff
+
+
+@dataclass(frozen=True)
+class SerialSettings:
+    """How to open a serial port: URL or path, baud rate, read timeout (s)."""
+
+    url: str
+    baudrate: int = 19_200
+    timeout_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not self.url:
+            raise ConfigError('serial port url must not be empty')
+        if self.baudrate <= 0:
+            raise ConfigError(f'baudrate must be positive, got {self.baudrate}')
+        if not math.isfinite(self.timeout_s) or self.timeout_s <= 0.0:
+            raise ConfigError(f'timeout_s must be finite and positive, got {self.timeout_s}')
+
+
+def open_serial(settings: SerialSettings) -> SerialPort:
+    """Open ``settings.url`` (8N1, no flow control) and return the open port.
+
+    Blocks only as long as opening the OS port takes.
+
+    :raises NotConnectedError: the port cannot be opened (message names the URL and the cause).
+    """
+    try:
+        port = serial.serial_for_url(
+            settings.url,
+            baudrate=settings.baudrate,
+            timeout=settings.timeout_s,
+            write_timeout=max(settings.timeout_s, 0.5),
+        )
+    except (serial.SerialException, OSError, ValueError) as exc:
+        raise NotConnectedError(f'cannot open serial port {settings.url!r}: {exc}') from exc
+    port_typed: SerialPort = port
+    return port_typed
+
+
+class SerialOpener:
+    """A callable opening the configured port: the injected transport factory of the drivers."""
+
+    def __init__(self, settings: SerialSettings) -> None:
+        self.settings = settings
+
+    def __call__(self) -> SerialPort:
+        """Open the port. :raises NotConnectedError: it cannot be opened."""
+        return open_serial(self.settings)
+
+    def __repr__(self) -> str:
+        return f'SerialOpener({self.settings.url!r}, {self.settings.baudrate})'
+
+
+class Backoff:
+    """Bounded exponential backoff: delays initial, initial*factor, ... capped at maximum (s)."""
+
+    def __init__(
+        self, initial_s: float = 0.1, maximum_s: float = 5.0, factor: float = 2.0
+    ) -> None:
+        if not (math.isfinite(initial_s) and initial_s > 0.0):
+            raise ConfigError(f'backoff initial_s must be finite and positive, got {initial_s}')
+        if not (math.isfinite(maximum_s) and maximum_s >= initial_s):
+            raise ConfigError(
+                f'backoff maximum_s must be finite and >= initial_s ({initial_s}), got {maximum_s}'
+            )
+        if not (math.isfinite(factor) and factor >= 1.0):
+            raise ConfigError(f'backoff factor must be finite and >= 1, got {factor}')
+        self.initial_s = initial_s
+        self.maximum_s = maximum_s
+        self.factor = factor
+        self._next = initial_s
+
+    def next_delay(self) -> float:
+        """Return the delay before the next attempt (s); it grows by ``factor`` up to the cap."""
+        delay = self._next
+        self._next = min(self._next * self.factor, self.maximum_s)
+        return delay
+
+    def reset(self) -> None:
+        """Start again from ``initial_s`` (call after a successful connection)."""
+        self._next = self.initial_s
+
+
+class Reconnector:
+    """Schedules reconnect attempts with :class:`Backoff`; never sleeps.
+
+    Call :meth:`lost` when the link fails, :meth:`due` to ask whether an attempt may run now,
+    :meth:`failed` after a failed attempt and :meth:`succeeded` after a good one.
+    Thread-safe (internal lock).
+    """
+
+    def __init__(self, backoff: Backoff | None = None, clock: Clock = time.monotonic) -> None:
+        self._backoff = backoff if backoff is not None else Backoff()
+        self._clock = clock
+        self._lock = threading.Lock()
+        self._next_attempt = 0.0
+        self.attempts = 0
+        self.last_error = ''
+
+    def lost(self, reason: str) -> None:
+        """Record that the link failed now; the first retry is allowed immediately."""
+        with self._lock:
+            self.last_error = reason
+            self._next_attempt = self._clock()
+
+    def due(self) -> bool:
+        """Whether the next attempt may run now."""
+        with self._lock:
+            return self._clock() >= self._next_attempt
+
+    def seconds_until_attempt(self) -> float:
+        """Seconds until the next attempt is allowed (0 when due)."""
+        with self._lock:
+            return max(0.0, self._next_attempt - self._clock())
+
+    def failed(self, reason: str) -> None:
+        """Record a failed attempt and schedule the next one after the backoff delay."""
+        with self._lock:
+            self.attempts += 1
+            self.last_error = reason
+            self._next_attempt = self._clock() + self._backoff.next_delay()
+
+    def succeeded(self) -> None:
+        """Record a successful attempt; the backoff restarts from its initial delay."""
+        with self._lock:
+            self._backoff.reset()
+            self.last_error = ''

@@ -1,0 +1,98 @@
+"""The ODrive emulator without transport: frames in, frames out, simulated time."""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import pytest
+from jamming_sim.emulators.odrive import AxisSim, ODriveEmulator
+from jamming_sim.errors import EmulatorError
+
+
+def run(emu: ODriveEmulator, t0: float, t1: float, dt: float = 0.001) -> list[tuple[int, bytes]]:
+    frames: list[tuple[int, bytes]] = []
+    steps = round((t1 - t0) / dt)
+    for i in range(steps + 1):
+        frames += emu.tick(t0 + i * dt)
+    return frames
+
+
+def send(emu: ODriveEmulator, arb: int, data: bytes, now: float) -> list[tuple[int, bytes]]:
+    return emu.handle(arb, data, remote=False, extended=False, now=now)
+
+
+def test_heartbeats_and_encoder_estimates_are_cyclic() -> None:
+    emu = ODriveEmulator([0, 1])
+    frames = run(emu, 0.0, 0.999)
+    ids = [arb for arb, _ in frames]
+    assert ids.count(0x001) == 10 and ids.count(0x021) == 10  # 100 ms heartbeats
+    assert ids.count(0x009) == 100 and ids.count(0x029) == 100  # 10 ms encoder estimates
+    assert frames[0] == (0x001, bytes.fromhex('00000000' '01' '00' '01' '00'))
+
+
+def test_rtr_requests_are_answered_on_the_same_id() -> None:
+    emu = ODriveEmulator([2])
+    (reply,) = emu.handle(0x05C, b'', remote=True, extended=False, now=0.0)  # Get_Torques
+    assert reply == (0x05C, struct.pack('<ff', 0.0, 0.0))
+    assert emu.handle(0x05C, b'', remote=True, extended=True, now=0.0) == []
+
+
+def test_closed_loop_is_refused_while_an_error_is_set() -> None:
+    emu = ODriveEmulator([0])
+    emu.raise_axis_error(0, 0x20)
+    send(emu, 0x007, struct.pack('<I', 8), 0.0)
+    assert emu.axis(0).state == 1
+    send(emu, 0x018, b'\x00', 0.0)  # Clear_Errors
+    send(emu, 0x007, struct.pack('<I', 8), 0.0)
+    assert emu.axis(0).state == 8
+
+
+def test_estop_disarms_with_estop_requested() -> None:
+    emu = ODriveEmulator([0])
+    send(emu, 0x007, struct.pack('<I', 8), 0.0)
+    send(emu, 0x002, b'', 0.0)
+    hb = emu.axis(0).heartbeat()
+    assert struct.unpack_from('<IB', hb) == (0x2000000, 1)
+
+
+def test_a_position_move_is_limited_to_the_velocity_limit() -> None:
+    emu = ODriveEmulator([0])
+    run(emu, 0.0, 0.01)
+    send(emu, 0x00F, struct.pack('<ff', 2.0, 10.0), 0.01)  # 2 rev/s, 10 A
+    send(emu, 0x007, struct.pack('<I', 8), 0.01)
+    send(emu, 0x00C, struct.pack('<fhh', 5.0, 0, 0), 0.01)
+    run(emu, 0.01, 1.0)
+    axis = emu.axis(0)
+    assert axis.vel == pytest.approx(2.0, rel=0.02)  # still cruising at the limit
+    assert 1.7 < axis.pos < 2.0  # about 2 rev/s for 1 s minus the spin-up
+    run(emu, 1.0, 4.0)
+    assert axis.pos == pytest.approx(5.0, abs=0.01)
+
+
+def test_in_torque_mode_the_load_hook_balances_the_input() -> None:
+    emu = ODriveEmulator([AxisSim(node_id=0, damping_nm_per_rev_s=0.0)])
+    run(emu, 0.0, 0.01)
+    send(emu, 0x00B, struct.pack('<II', 1, 1), 0.01)  # torque control, passthrough
+    send(emu, 0x007, struct.pack('<I', 8), 0.01)
+    send(emu, 0x00E, struct.pack('<f', 0.2), 0.01)
+    emu.set_load_torque(0, lambda now, pos, vel: 0.2)
+    run(emu, 0.01, 0.5)
+    assert emu.axis(0).vel == pytest.approx(0.0, abs=1e-5)  # float32 rounding of 0.2 only
+    send(emu, 0x00E, struct.pack('<f', 0.3), 0.5)
+    run(emu, 0.5, 0.6)
+    # net 0.1 N m on 3e-4 kg m^2: 0.1 / 3e-4 rad/s^2 = 53.05 rev/s^2, for 0.1 s
+    assert emu.axis(0).vel == pytest.approx(0.1 / 3e-4 / (2 * math.pi) * 0.1, rel=0.02)
+
+
+def test_a_dropped_node_is_silent_both_ways() -> None:
+    emu = ODriveEmulator([0, 1])
+    emu.drop_node(1)
+    ids = {arb >> 5 for arb, _ in run(emu, 0.0, 0.2)}
+    assert ids == {0}
+    assert emu.handle(0x021, b'', remote=True, extended=False, now=0.2) == []
+
+
+def test_duplicate_node_ids_are_refused() -> None:
+    with pytest.raises(EmulatorError, match=r'unique node ids in \[0, 63\], got \[1, 1\]'):
+        ODriveEmulator([1, 1])

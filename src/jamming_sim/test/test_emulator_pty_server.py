@@ -1,0 +1,62 @@
+"""PtyServer: pacing to a baud rate and the unplug / replug / silence / garbage faults."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import pytest
+import serial
+from jamming_sim.emulators.numato import NumatoEmulator
+from jamming_sim.emulators.pty_server import PtyServer
+from jamming_sim.errors import EmulatorError
+
+
+def test_unplug_removes_the_link_and_replug_makes_a_new_pty(tmp_path: Path) -> None:
+    link = tmp_path / 'board'
+    with PtyServer(NumatoEmulator(), link=str(link)) as server:
+        first = os.readlink(link)
+        with serial.Serial(str(link), timeout=0.5) as port:
+            port.write(b'ver\r')
+            assert port.read_until(b'>') == b'ver\r\n\r00000008\n\r>'
+            server.unplug()
+            assert not link.exists()
+            with pytest.raises(serial.SerialException):
+                port.write(b'ver\r')
+                port.read_until(b'>')
+        server.replug()
+        assert link.is_symlink() and os.readlink(link) == server.slave_name
+        assert server.plugged and first
+        with serial.Serial(str(link), timeout=0.5) as port:
+            port.write(b'ver\r')
+            assert port.read_until(b'>').endswith(b'00000008\n\r>')
+    assert not link.exists()
+
+
+def test_output_is_paced_to_the_configured_baud() -> None:
+    with PtyServer(NumatoEmulator(), baud=9600) as server, serial.Serial(
+            server.path, timeout=2.0) as port:
+        start = time.monotonic()
+        port.write(b'relay readall\r')  # 14 bytes in, 14 + 7 bytes back
+        assert port.read_until(b'>') == b'relay readall\r\n\r00\n\r>'
+        elapsed = time.monotonic() - start
+    assert elapsed >= (14 + 14 + 7) * 10 / 9600 * 0.9  # 36 ms of line time at 9600 baud
+
+
+def test_a_silent_device_answers_nothing_and_garbage_can_be_injected() -> None:
+    with PtyServer(NumatoEmulator()) as server, serial.Serial(server.path, timeout=0.2) as port:
+        server.set_silent(True)
+        port.write(b'ver\r')
+        assert port.read_until(b'>') == b''
+        server.inject(b'\x00\xffnoise')
+        assert port.read(7) == b'\x00\xffnoise'
+        server.set_silent(False)
+        server.replace_next_reply(b'garbled>')
+        port.write(b'ver\r')
+        assert port.read_until(b'>') == b'garbled>'
+
+
+def test_bad_parameters_are_refused() -> None:
+    with pytest.raises(EmulatorError, match='baud must be positive, got 0'):
+        PtyServer(NumatoEmulator(), baud=0)
