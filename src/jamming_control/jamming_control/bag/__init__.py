@@ -1,0 +1,1 @@
+"""rosbag2-compatible (Jazzy, MCAP) recording, reading, recovery and playback timing (no ROS)."""
