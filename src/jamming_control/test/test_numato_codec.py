@@ -71,3 +71,19 @@ def test_garbage_values_raise_protocol_errors() -> None:
         codec.parse_mask('zz', 8, 'relay readall')
     with pytest.raises(ProtocolError, match='has bits beyond 8 relays'):
         codec.parse_mask('100', 8, 'relay readall')
+
+
+def test_an_adc_read_is_spelled_with_the_channel_token() -> None:
+    assert codec.adc_read(3, 8) == 'adc read 3'
+    assert codec.adc_read(10, 16) == 'adc read A'
+
+
+def test_adc_counts_decode_as_integers_up_to_1023() -> None:
+    assert codec.parse_adc('0', 'adc read 0') == 0
+    assert codec.parse_adc('1023', 'adc read 0') == 1023
+
+
+@pytest.mark.parametrize('value', ['1024', '-1', '5.0', 'on', ''])
+def test_anything_else_is_not_an_adc_count(value: str) -> None:
+    with pytest.raises(ProtocolError, match=r'is not a 10-bit ADC count'):
+        codec.parse_adc(value, 'adc read 0')

@@ -166,3 +166,18 @@ def test_bad_configurations_and_names_are_refused() -> None:
     manifold = ValveManifold(opener, LINES)
     with pytest.raises(ConfigError, match="unknown valve line 'thumb'; known lines: finger, jam"):
         manifold.set_state('thumb', LineState.VENT)
+
+
+def test_an_analog_input_is_read_as_the_count_the_board_reports(rig: Rig) -> None:
+    rig.board.adc_source = lambda channel, now: 100 * channel + 7
+    rig.driver.open()
+    assert rig.driver.read_adc(0) == 7
+    assert rig.driver.read_adc(3) == 307
+
+
+def test_an_analog_channel_beyond_the_board_is_refused_before_sending(rig: Rig) -> None:
+    rig.driver.open()
+    sent = len(rig.board.commands)
+    with pytest.raises(ConfigError, match=r'adc channel 8 outside \[0, 8\)'):
+        rig.driver.read_adc(8)
+    assert len(rig.board.commands) == sent

@@ -20,7 +20,7 @@ import os
 from typing import Any
 
 import yaml
-from jamming_sim.rig_description import LineKind, RigDescription, ValveState
+from jamming_sim.rig_description import LineKind, LineSpec, RigDescription, ValveState
 
 from jamming_control.errors import ConfigError
 
@@ -39,6 +39,17 @@ _SAFE = {ValveState.PRESSURIZE: 'pressurize', ValveState.HOLD: 'hold', ValveStat
 def _common(rate_hz: float) -> dict[str, Any]:
     return {'autostart': False, 'poll_rate_hz': float(rate_hz),
             'watchdog_timeout_s': SUPERVISOR_TIMEOUT_S, 'heartbeat_topic': '/jamming/heartbeat'}
+
+
+def _valve_line(line: LineSpec) -> dict[str, Any]:
+    params: dict[str, Any] = {'inlet_channel': line.inlet_channel,
+                              'exhaust_channel': line.exhaust_channel,
+                              'safe_state': _SAFE[line.safe_state]}
+    if line.sensor is not None:
+        params.update({'sensor_adc_channel': line.sensor.adc_channel,
+                       'sensor_min_pa': float(line.sensor.range_pa[0]),
+                       'sensor_max_pa': float(line.sensor.range_pa[1])})
+    return params
 
 
 def node_parameters(desc: RigDescription, rig_description_path: str) -> dict[str, Any]:
@@ -65,10 +76,7 @@ def node_parameters(desc: RigDescription, rig_description_path: str) -> dict[str
         'device_name': 'valve_board', 'port': board.port, 'baud': board.baud,
         'relay_count': board.channels, 'command_timeout_s': float(board.command_timeout_s),
         'line_names': list(desc.lines),
-        'lines': {name: {'inlet_channel': line.inlet_channel,
-                         'exhaust_channel': line.exhaust_channel,
-                         'safe_state': _SAFE[line.safe_state]}
-                  for name, line in desc.lines.items()}})
+        'lines': {name: _valve_line(line) for name, line in desc.lines.items()}})
     nodes[VALVE_NODE] = {'ros__parameters': valves}
     turnbuckles = _common(50.0)
     fingers: dict[str, Any] = {}

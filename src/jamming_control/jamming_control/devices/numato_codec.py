@@ -88,6 +88,25 @@ def gpio_read(channel: int, count: int) -> str:
     return f'gpio read {channel_token(channel, count)}'
 
 
+def adc_read(channel: int, count: int) -> str:
+    """Command text reading analog input ``channel`` (reply: a 10-bit count ``0``..``1023``)."""
+    return f'adc read {channel_token(channel, count)}'
+
+
+#: Largest value of the module's 10-bit analog inputs.
+ADC_MAX = 1023
+
+
+def parse_adc(value: str, command: str) -> int:
+    """Decode a 10-bit ADC count.
+
+    :raises ProtocolError: not a decimal integer in ``0``..``1023``.
+    """
+    if not value.isdigit() or int(value) > ADC_MAX:
+        raise ProtocolError(f'numato reply {value!r} to {command!r} is not a 10-bit ADC count')
+    return int(value)
+
+
 @dataclass(frozen=True)
 class Reply:
     """A parsed reply: the echoed command and the value line (``""`` if none)."""

@@ -265,6 +265,26 @@ class ValveManifold:
                 )
             return readback
 
+    def read_adc(self, channel: int) -> int:
+        """Read analog input ``channel`` (``adc read N``): a 10-bit count, 0..1023.
+
+        The analog inputs carry the lines' chamber pressure sensors on the rig.
+
+        :raises ConfigError: channel outside [0, relay_count) (nothing sent).
+        :raises NotConnectedError / DeviceTimeoutError / ProtocolError.
+        """
+        if not isinstance(channel, int) or not 0 <= channel < self.relay_count:
+            raise ConfigError(f'adc channel {channel!r} outside [0, {self.relay_count})')
+        with self._lock:
+            self._require_connected()
+            text = codec.adc_read(channel, self.relay_count)
+            value = self._command(text)
+            try:
+                return codec.parse_adc(value, text)
+            except ProtocolError:
+                self._count(garbage_replies=1)
+                raise
+
     def hold_all(self) -> dict[str, LineReadback]:
         """Close every valve of every line (all lines HOLD) and read back.
 

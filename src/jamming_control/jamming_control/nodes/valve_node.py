@@ -10,7 +10,12 @@ Interfaces:
 
 Parameters: ``port``, ``relay_count``, ``line_names`` and per line ``lines.<name>.inlet_channel``,
 ``lines.<name>.exhaust_channel``, ``lines.<name>.safe_state`` (``vent`` for a pressure line;
-``hold`` or ``vent`` for a jamming line: holding keeps a grasp jammed when the supervisor dies).
+``hold`` or ``vent`` for a jamming line: holding keeps a grasp jammed when the supervisor dies),
+and optionally the line's chamber pressure sensor on an analog input of the board:
+``lines.<name>.sensor_adc_channel`` (-1: none), ``lines.<name>.sensor_min_pa`` and
+``lines.<name>.sensor_max_pa`` (gauge range of the ratiometric sensor). The chamber pressure is
+published with each line's valve state; a failed reading is published as not valid, never as a
+number.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from __future__ import annotations
 from std_msgs.msg import Header
 
 from jamming_control.devices import numato_driver as numato
+from jamming_control.devices.pressure_sensor import RatiometricSensor
 from jamming_control.devices.transport import ConnectionState, SerialOpener, SerialSettings
 from jamming_control.errors import ConfigError, JammingControlError
 from jamming_control.nodes.driver_base import DriverNode, LinkReport, connection_code, run_node
@@ -47,6 +53,8 @@ class ValveNode(DriverNode):
                                             'reply timeout per command, s', 0.005, 5.0)
         self.line_names = p.strings('line_names', [], 'names of the valve lines')
         self.line_channels: dict[str, tuple[int, int]] = {}
+        self.sensors: dict[str, tuple[int, RatiometricSensor]] = {}
+        self.chamber_pa: dict[str, float] = {}
         self.safe_states: dict[str, numato.LineState] = {}
         for line in self.line_names:
             inlet = p.integer(f'lines.{line}.inlet_channel', -1,
@@ -57,6 +65,16 @@ class ValveNode(DriverNode):
                             f'state of {line} in the safe state', choices=list(_STATE_NAMES))
             self.line_channels[line] = (inlet, exhaust)
             self.safe_states[line] = _STATE_NAMES[safe]
+            adc = p.integer(f'lines.{line}.sensor_adc_channel', -1,
+                            f'analog input of the chamber sensor of {line} (-1: none)', -1, 31)
+            low = p.floating(f'lines.{line}.sensor_min_pa', -100000.0,
+                             f'gauge pressure at 10 % sensor output of {line}, Pa', -110000.0,
+                             1.0e7)
+            high = p.floating(f'lines.{line}.sensor_max_pa', 0.0,
+                              f'gauge pressure at 90 % sensor output of {line}, Pa', -110000.0,
+                              1.0e7)
+            if adc >= 0:
+                self.sensors[line] = (adc, RatiometricSensor(low, high))
         self.frame_id = p.string('frame_id', self.get_name(), 'frame_id of published headers')
         self.driver: numato.ValveManifold | None = None
         self.readback: dict[str, numato.LineReadback] = {}
@@ -86,7 +104,23 @@ class ValveNode(DriverNode):
 
     def device_poll(self) -> None:
         assert self.driver is not None
-        self._publish(self.driver.poll())
+        readback = self.driver.poll()
+        failures = self._read_sensors()
+        self._publish(readback)
+        if failures:
+            raise JammingControlError(failures)
+
+    def _read_sensors(self) -> str:
+        """Read every chamber sensor; a failed one is not valid. Returns the failures' text."""
+        assert self.driver is not None
+        failures = []
+        for line, (channel, sensor) in self.sensors.items():
+            try:
+                self.chamber_pa[line] = sensor.counts_to_pa(self.driver.read_adc(channel))
+            except JammingControlError as error:
+                self.chamber_pa.pop(line, None)
+                failures.append(f'{line} sensor: {error}')
+        return '; '.join(failures)
 
     def device_safe_state(self, reason: str) -> str:
         if self.driver is None:
@@ -159,14 +193,16 @@ class ValveNode(DriverNode):
             except JammingControlError:
                 state = LineState.VALVE_UNKNOWN
             inlet, exhaust = self.line_channels[name]
+            chamber = self.chamber_pa.get(name)
             lines.append(ValveState(header=header, line=name, state=state,
                                     inlet_open=rb.inlet_open, exhaust_open=rb.exhaust_open,
-                                    inlet_channel=inlet, exhaust_channel=exhaust))
+                                    inlet_channel=inlet, exhaust_channel=exhaust,
+                                    chamber_pressure_pa=chamber if chamber is not None else 0.0,
+                                    chamber_pressure_valid=chamber is not None))
         self.state_pub.publish(ValveBankState(
             header=header, lines=lines,
-            connection=Connection(device=self.device_name, state=report.state,
-                                  detail=report.detail, reconnects=report.reconnects,
-                                  rx_errors=report.rx_errors, since=header.stamp)))
+            # ``since`` is when the connection state was entered, not this readback's stamp.
+            connection=self.connection_message(report)))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,0 +1,1035 @@
+"""Typed, validated rig description: the YAML file the simulated rig and the mode manager share.
+
+:func:`load_rig_description` reads a file, :func:`parse_rig_description` a mapping already loaded.
+Both return a frozen :class:`RigDescription` or raise :class:`~jamming_sim.errors.RigConfigError`
+whose message names the file, the key path (``lines.finger_left.inlet_channel``) and what was
+expected. Nothing is opened or created: ports and ``run_dir`` are only strings here.
+
+Validation: types (a YAML boolean is not a number, an integer is accepted where a float is), finite
+numbers (``.nan``/``.inf`` refused), ranges, unknown keys (typos never pass silently), duplicate
+keys, cross-references (line -> regulator, finger -> line, shape lock -> lines, sim -> lines),
+matching line/regulator kinds, relay channel collisions, CAN node id collisions, and behaviour
+defaults against the regulator ranges and safety limits.
+
+Units: SI throughout (Pa, N, m, s, N m, N m^2). Pressures are GAUGE, signed, negative = vacuum,
+except ``ambient_pressure_pa`` (absolute). A device unit keeps its label (``device_units``).
+
+Schema (every key required unless marked optional)::
+
+    name: str                          # rig name
+    ambient_pressure_pa: float         # absolute ambient pressure, Pa, in [50e3, 110e3]
+    run_dir: str                       # optional; directory of the simulated device paths;
+                                       #   relative ports/CAN channels resolve against it
+    regulators:                        # at least one
+      <name>:
+        kind: vacuum | pressure
+        port: str                      # serial port: absolute, URL with '://', or run_dir-relative
+        baud: int                      # one of 9600 19200 38400 57600 115200
+        unit_id: str                   # Alicat unit id, one letter A-Z
+        device_units: str              # unit the device is configured in, e.g. PSIG, kPa, inHgV
+        range_pa: [min, max]           # controllable gauge range, Pa; vacuum: within
+                                       #   [-ambient, 0]; pressure: within [0, 1e6]; min < max
+        poll_rate_hz: float            # (0, 200]
+        command_timeout_s: float       # (0, 10]
+    valve_board:
+      port: str
+      baud: int                        # nominal for USB CDC, any of the rates above
+      channels: int                    # relay channels on the board, 1..64
+      poll_rate_hz: float              # read-back sweep rate, (0, 100]
+      command_timeout_s: float         # (0, 10]
+    lines:                             # at least one
+      <name>:
+        kind: vacuum | pressure        # must match the regulator's kind
+        regulator: <regulator name>
+        inlet_channel: int             # relay channel, 0..channels-1, unique over the board
+        exhaust_channel: int           # relay channel, 0..channels-1, unique over the board
+        safe_state: PRESSURIZE | HOLD | VENT   # valve state taken on a fault
+        sensor:                        # optional: the chamber's own pressure sensor
+          adc_channel: int             # analog input of the valve board, 0..channels-1, unique
+          range_pa: [min, max]         # gauge range of the ratiometric (10..90 %) sensor, Pa
+    can:
+      interface: socketcan | virtual | slcan
+      channel: str                     # e.g. can0; for slcan a serial port
+      bitrate: int                     # 125000 250000 500000 1000000
+    fingers:                           # at least one
+      <name>:
+        node_id: int                   # ODrive CAN node id 0..63, unique
+        line: <line name>              # its jamming line: kind vacuum, not shared
+        travel_per_motor_rev_m: float  # cable travel per turnbuckle revolution, m, (0, 0.1]
+        torque_to_tension_n_per_nm: float  # cable tension per motor torque, N/(N m), > 0
+        travel_limits_m: [min, max]    # cable travel from home, m, min < max, |.| <= 1
+        max_tension_n: float           # (0, 1000]
+        home_travel_m: float           # within travel_limits_m
+        max_speed_m_s: float           # (0, 1]
+        fingertip_radius_m: float      # (0, 0.1]
+        jamming: <structure>
+        substrate_bending_stiffness_nm2: float  # optional, > 0; absent = the paper's choice,
+                                       #   the geometric mean of jammed and unjammed stiffness
+    shape_lock:
+      pressure_line: <line name>       # kind pressure
+      jamming_line: <line name>        # kind vacuum, no finger uses it
+      actuator_length_m: float         # (0, 1]
+      jamming: <structure>
+    behaviour:                         # defaults of the goals (a 0 in a goal means "this value")
+      jam_vacuum_pa, jam_tolerance_pa, jam_timeout_s, jammed_threshold_pa,
+      vent_threshold_pa, vent_timeout_s, lock_actuator_pressure_pa, lock_vacuum_pa,
+      lock_settle_time_s, lock_tolerance_pa, lock_timeout_s, pinch_target_tension_n,
+      wrap_target_tension_n, grasp_max_travel_m, grasp_speed_m_s, grasp_timeout_s,
+      tension_tolerance_n, contact_torque_rise_nm, contact_stall_travel_m, contact_stall_time_s,
+      hold_band_pa, release_speed_m_s, release_timeout_s, home_tolerance_m, stiffness_timeout_s
+      (see :class:`BehaviourDefaults` for units and ranges)
+    safety:
+      vacuum_limit_pa: float           # most negative gauge setpoint allowed, [-ambient, 0)
+      pressure_limit_pa: float         # largest positive gauge setpoint allowed, (0, 1e6]
+      pressure_fault_margin_pa: float  # a reading this far beyond a limit is a fault, > 0
+      tension_fault_margin_n: float    # tension above max_tension_n + margin is a fault, >= 0
+      max_cable_speed_m_s: float       # (0, 1]
+    watchdog:
+      observation_timeout_s: float     # no fresh reading for this long = driver silent
+      heartbeat_timeout_s: float       # ODrive heartbeat timeout
+      fault_debounce_s: float          # a limit violation must last this long to fault, >= 0
+      reconnect_backoff_max_s: float   # longest wait between reconnection attempts
+    sim:                               # optional (simulated rig only)
+      seed: int                        # >= 0
+      physics_rate_hz: float           # (0, 10000]
+      perturbation_force_n: float      # >= 0
+      object: {shape: ball | cylinder, diameter_m, position_m: [x, y, z], mass_kg}
+      pneumatics:
+        regulator_time_constant_s, valve_switch_time_s: float  # > 0
+        supply_conductance_m3_s, exhaust_conductance_m3_s: float  # > 0
+        lines: {<every line name>: {volume_m3: > 0, leak_conductance_m3_s: >= 0}}
+
+    <structure> = {n_layers: int 1..200, stacks: int 1..20, gap_m: >= 0, strip_width_m,
+                   strip_thickness_m, strip_length_m: (0, 1], youngs_modulus_pa: (0, 1e13],
+                   poisson_ratio: [0, 0.5), friction_coefficient: (0, 5]}
+
+Thread-safety: everything returned is immutable; the functions keep no state.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from enum import Enum, IntEnum
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, NoReturn
+
+import yaml
+
+from jamming_sim.errors import RigConfigError
+
+__all__ = [
+    'BehaviourDefaults',
+    'CanSpec',
+    'FingerSpec',
+    'JammingStructureSpec',
+    'LineKind',
+    'LineSpec',
+    'PneumaticLineSpec',
+    'PneumaticsSpec',
+    'RegulatorSpec',
+    'RigDescription',
+    'SafetyLimits',
+    'ShapeLockSpec',
+    'SimObjectSpec',
+    'SimSpec',
+    'ValveBoardSpec',
+    'ValveState',
+    'WatchdogSpec',
+    'load_rig_description',
+    'parse_rig_description',
+]
+
+_BAUD_RATES = (9600, 19200, 38400, 57600, 115200)
+_CAN_BITRATES = (125_000, 250_000, 500_000, 1_000_000)
+_CAN_INTERFACES = ('socketcan', 'virtual', 'slcan')
+# Pressure unit labels as Alicat devices print them (case-insensitive), optionally with a G
+# (gauge), A (absolute) or V (vacuum) suffix.
+_UNIT_BASES = (
+    'PA',
+    'HPA',
+    'KPA',
+    'MPA',
+    'MBAR',
+    'BAR',
+    'PSI',
+    'ATM',
+    'TORR',
+    'MMHG',
+    'INHG',
+    'INH2O',
+    'CMH2O',
+    'GCM2',
+    'KGCM2',
+)
+
+
+class LineKind(Enum):
+    """What feeds a line; values match ``LineState.KIND_*``."""
+
+    VACUUM = 0
+    PRESSURE = 1
+
+
+class ValveState(IntEnum):
+    """State of a line's two valves; values match ``LineState.VALVE_*``."""
+
+    UNKNOWN = 0
+    PRESSURIZE = 1
+    HOLD = 2
+    VENT = 3
+
+
+@dataclass(frozen=True)
+class RegulatorSpec:
+    """One pressure or vacuum regulator (an Alicat on a serial port)."""
+
+    name: str
+    kind: LineKind
+    port: str
+    baud: int
+    unit_id: str
+    device_units: str
+    range_pa: tuple[float, float]  # gauge, Pa, (min, max)
+    poll_rate_hz: float
+    command_timeout_s: float
+
+
+@dataclass(frozen=True)
+class ValveBoardSpec:
+    """The relay board driving every line's inlet and exhaust valve."""
+
+    port: str
+    baud: int
+    channels: int
+    poll_rate_hz: float
+    command_timeout_s: float
+
+
+@dataclass(frozen=True)
+class ChamberSensorSpec:
+    """A line's chamber pressure sensor on an analog input of the valve board.
+
+    Ratiometric output: 10 % of supply at ``range_pa[0]``, 90 % at ``range_pa[1]`` (gauge Pa),
+    read as a 10-bit count (the Honeywell ABP / TruStability transfer function).
+    """
+
+    adc_channel: int
+    range_pa: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class LineSpec:
+    """One pneumatic line: its regulator and its two relay channels."""
+
+    name: str
+    kind: LineKind
+    regulator: str
+    inlet_channel: int
+    exhaust_channel: int
+    safe_state: ValveState
+    sensor: ChamberSensorSpec | None = None
+
+
+@dataclass(frozen=True)
+class CanSpec:
+    """The CAN bus of the turnbuckle drives (a python-can interface name and channel)."""
+
+    interface: str
+    channel: str
+    bitrate: int
+
+
+@dataclass(frozen=True)
+class JammingStructureSpec:
+    """A laminar jamming structure: ``stacks`` stacks of ``n_layers`` strips each."""
+
+    n_layers: int
+    stacks: int
+    gap_m: float
+    strip_width_m: float  # b
+    strip_thickness_m: float  # h
+    strip_length_m: float  # L
+    youngs_modulus_pa: float  # E
+    poisson_ratio: float  # nu
+    friction_coefficient: float  # mu
+
+
+@dataclass(frozen=True)
+class FingerSpec:
+    """One cable-driven finger: its turnbuckle drive and its jamming structure."""
+
+    name: str
+    node_id: int
+    line: str
+    travel_per_motor_rev_m: float
+    torque_to_tension_n_per_nm: float
+    travel_limits_m: tuple[float, float]
+    max_tension_n: float
+    home_travel_m: float
+    max_speed_m_s: float
+    fingertip_radius_m: float
+    jamming: JammingStructureSpec
+    substrate_bending_stiffness_nm2: float | None  # None: geometric mean of jammed/unjammed
+
+
+@dataclass(frozen=True)
+class ShapeLockSpec:
+    """The shape-lock actuator: a bending actuator with a jamming structure on its ventral side."""
+
+    pressure_line: str
+    jamming_line: str
+    actuator_length_m: float
+    jamming: JammingStructureSpec
+
+
+@dataclass(frozen=True)
+class BehaviourDefaults:
+    """Defaults of the behaviours (a goal field of 0 takes the value here).
+
+    Pressures gauge Pa (negative = vacuum), tensions N, travels m, speeds m/s, times s, torque N m.
+    A line counts as jammed at or below ``jammed_threshold_pa`` and as vented when
+    ``|p| <= vent_threshold_pa``.
+    """
+
+    jam_vacuum_pa: float
+    jam_tolerance_pa: float
+    jam_timeout_s: float
+    jammed_threshold_pa: float
+    vent_threshold_pa: float
+    vent_timeout_s: float
+    lock_actuator_pressure_pa: float
+    lock_vacuum_pa: float
+    lock_settle_time_s: float
+    lock_tolerance_pa: float
+    lock_timeout_s: float
+    pinch_target_tension_n: float
+    wrap_target_tension_n: float
+    grasp_max_travel_m: float
+    grasp_speed_m_s: float
+    grasp_timeout_s: float
+    tension_tolerance_n: float
+    contact_torque_rise_nm: float
+    contact_stall_travel_m: float
+    contact_stall_time_s: float
+    hold_band_pa: float
+    release_speed_m_s: float
+    release_timeout_s: float
+    home_tolerance_m: float
+    stiffness_timeout_s: float
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Hard limits checked before any command is sent and watched while the rig runs."""
+
+    vacuum_limit_pa: float
+    pressure_limit_pa: float
+    pressure_fault_margin_pa: float
+    tension_fault_margin_n: float
+    max_cable_speed_m_s: float
+
+
+@dataclass(frozen=True)
+class WatchdogSpec:
+    """Times after which silence or a violation becomes a fault, s."""
+
+    observation_timeout_s: float
+    heartbeat_timeout_s: float
+    fault_debounce_s: float
+    reconnect_backoff_max_s: float
+
+
+@dataclass(frozen=True)
+class SimObjectSpec:
+    """The simulated object to grasp, in the grasper frame."""
+
+    shape: str  # "ball" or "cylinder"
+    diameter_m: float
+    position_m: tuple[float, float, float]
+    mass_kg: float
+
+
+@dataclass(frozen=True)
+class PneumaticLineSpec:
+    """Simulated chamber of one line (envelope plus tubing)."""
+
+    volume_m3: float
+    leak_conductance_m3_s: float
+
+
+@dataclass(frozen=True)
+class PneumaticsSpec:
+    """Simulated pneumatics: regulator and valve dynamics, chambers."""
+
+    regulator_time_constant_s: float
+    valve_switch_time_s: float
+    supply_conductance_m3_s: float
+    exhaust_conductance_m3_s: float
+    lines: Mapping[str, PneumaticLineSpec]
+
+
+@dataclass(frozen=True)
+class SimSpec:
+    """Settings of the simulated rig."""
+
+    seed: int
+    physics_rate_hz: float
+    perturbation_force_n: float
+    object: SimObjectSpec
+    pneumatics: PneumaticsSpec
+
+
+@dataclass(frozen=True)
+class RigDescription:
+    """The whole rig. Mappings are keyed by name in file order (read-only views)."""
+
+    source: str
+    name: str
+    ambient_pressure_pa: float
+    run_dir: str | None
+    regulators: Mapping[str, RegulatorSpec]
+    valve_board: ValveBoardSpec
+    lines: Mapping[str, LineSpec]
+    can: CanSpec
+    fingers: Mapping[str, FingerSpec]
+    shape_lock: ShapeLockSpec
+    behaviour: BehaviourDefaults
+    safety: SafetyLimits
+    watchdog: WatchdogSpec
+    sim: SimSpec | None
+
+    def regulator_of(self, line: str) -> RegulatorSpec:
+        """Return the regulator feeding ``line``; raises ``KeyError`` for an unknown line."""
+        return self.regulators[self.lines[line].regulator]
+
+    def lines_of_regulator(self, regulator: str) -> tuple[str, ...]:
+        """Return the names of the lines fed by ``regulator`` (file order)."""
+        return tuple(n for n, spec in self.lines.items() if spec.regulator == regulator)
+
+
+# --------------------------------------------------------------------------------------------
+# Loading
+
+
+def _check_duplicate_keys(node: Any) -> None:
+    """Raise ``yaml.MarkedYAMLError`` at a repeated key (PyYAML would keep the last silently)."""
+    if isinstance(node, yaml.MappingNode):
+        seen: set[str] = set()
+        for key_node, value_node in node.value:
+            if isinstance(key_node, yaml.ScalarNode):
+                if key_node.value in seen:
+                    raise yaml.MarkedYAMLError(
+                        problem=f'duplicate key {key_node.value!r}',
+                        problem_mark=key_node.start_mark,
+                    )
+                seen.add(key_node.value)
+            _check_duplicate_keys(value_node)
+    elif isinstance(node, yaml.SequenceNode):
+        for item in node.value:
+            _check_duplicate_keys(item)
+
+
+def load_rig_description(path: str | os.PathLike[str]) -> RigDescription:
+    """Read and validate the rig description at ``path``.
+
+    :raises RigConfigError: the file cannot be read, is not YAML, or is not a valid description;
+        the message starts with the path.
+    """
+    source = os.fspath(path)
+    try:
+        text = Path(source).read_text(encoding='utf-8')
+    except OSError as exc:
+        raise RigConfigError(f'{source}: cannot read the rig description: {exc}') from exc
+    try:
+        _check_duplicate_keys(yaml.compose(text, Loader=yaml.SafeLoader))
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise RigConfigError(f'{source}: not valid YAML: {exc}') from exc
+    return parse_rig_description(data, source)
+
+
+def parse_rig_description(data: object, source: str = '<rig description>') -> RigDescription:
+    """Validate an already loaded description (``source`` names it in error messages).
+
+    :raises RigConfigError: the first problem found, naming ``source``, the key path and the need.
+    """
+    return _Parser(source).rig(data)
+
+
+# --------------------------------------------------------------------------------------------
+# Parsing helpers
+
+
+def _show(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + '...'
+
+
+class _Section:
+    """A mapping being read; tracks consumed keys so leftovers are reported as unknown."""
+
+    def __init__(self, parser: _Parser, data: object, path: str) -> None:
+        self.parser = parser
+        self.path = path
+        if not isinstance(data, Mapping):
+            parser.fail(path, 'a mapping', data)
+        self.data: Mapping[Any, Any] = data
+        for key in data:
+            if not isinstance(key, str):
+                parser.fail(path, 'string keys', key)
+        self.used: set[str] = set()
+
+    def key(self, name: str) -> str:
+        return f'{self.path}.{name}' if self.path else name
+
+    def has(self, name: str) -> bool:
+        self.used.add(name)  # an optional key is a known key, whether present or not
+        return name in self.data
+
+    def raw(self, name: str) -> object:
+        self.used.add(name)
+        if name not in self.data:
+            self.parser.fail_missing(self.key(name))
+        return self.data[name]
+
+    def section(self, name: str) -> _Section:
+        return _Section(self.parser, self.raw(name), self.key(name))
+
+    def named_sections(self, name: str) -> list[tuple[str, _Section]]:
+        """Return the entries of a name -> section mapping (at least one, identifier names)."""
+        outer = self.section(name)
+        if not outer.data:
+            self.parser.fail(outer.path, 'at least one entry', dict(outer.data))
+        items = []
+        for entry in outer.data:
+            if not str(entry).isidentifier():
+                self.parser.fail(outer.key(entry), 'a name of letters, digits and _', entry)
+            items.append((entry, outer.section(entry)))
+        return items
+
+    def number(
+        self,
+        name: str,
+        lo: float | None = None,
+        hi: float | None = None,
+        *,
+        lo_open: bool = False,
+        hi_open: bool = False,
+    ) -> float:
+        return self.parser.number(
+            self.raw(name), self.key(name), lo, hi, lo_open=lo_open, hi_open=hi_open
+        )
+
+    def integer(self, name: str, lo: int, hi: int) -> int:
+        value = self.raw(name)
+        if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+            self.parser.fail(self.key(name), f'an integer in [{lo}, {hi}]', value)
+        return value
+
+    def string(self, name: str) -> str:
+        value = self.raw(name)
+        if not isinstance(value, str) or not value.strip():
+            self.parser.fail(self.key(name), 'a non-empty string', value)
+        return value
+
+    def choice(self, name: str, options: Sequence[object]) -> Any:
+        value = self.raw(name)
+        if isinstance(value, bool) or value not in options:
+            shown = ', '.join(str(o) for o in options)
+            self.parser.fail(self.key(name), f'one of {shown}', value)
+        return value
+
+    def pair(self, name: str, lo: float, hi: float) -> tuple[float, float]:
+        value = self.raw(name)
+        key = self.key(name)
+        if not isinstance(value, list) or len(value) != 2:
+            self.parser.fail(key, '[min, max]: a list of two numbers', value)
+        first = self.parser.number(value[0], f'{key}[0]', lo, hi)
+        second = self.parser.number(value[1], f'{key}[1]', lo, hi)
+        if not first < second:
+            self.parser.fail(key, '[min, max] with min < max', value)
+        return (first, second)
+
+    def done(self) -> None:
+        unknown = [k for k in self.data if k not in self.used]
+        if unknown:
+            known = ', '.join(sorted(self.used))
+            self.parser.fail(
+                self.key(unknown[0]), f'no such key (known here: {known})', self.data[unknown[0]]
+            )
+
+
+class _Parser:
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, path: str, expected: str, got: object) -> NoReturn:
+        where = path or '<top level>'
+        raise RigConfigError(f'{self.source}: {where}: expected {expected}, got {_show(got)}')
+
+    def fail_missing(self, path: str) -> NoReturn:
+        raise RigConfigError(f'{self.source}: {path}: required key is missing')
+
+    def number(
+        self,
+        value: object,
+        path: str,
+        lo: float | None,
+        hi: float | None,
+        *,
+        lo_open: bool = False,
+        hi_open: bool = False,
+    ) -> float:
+        if isinstance(value, str) and _looks_numeric(value):
+            self.fail(path, 'a number (YAML reads an exponent without a sign as text: write '
+                      'e.g. 6.0e+9)', value)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.fail(path, 'a number', value)
+        number = float(value)
+        if not math.isfinite(number):
+            self.fail(path, 'a finite number', value)
+        low_ok = lo is None or (number > lo if lo_open else number >= lo)
+        high_ok = hi is None or (number < hi if hi_open else number <= hi)
+        if not (low_ok and high_ok):
+            left = '(' if lo_open else '['
+            right = ')' if hi_open else ']'
+            low = '-inf' if lo is None else f'{lo:g}'
+            high = 'inf' if hi is None else f'{hi:g}'
+            self.fail(path, f'a number in {left}{low}, {high}{right}', value)
+        return number
+
+    # ----------------------------------------------------------------------------------------
+
+    def rig(self, data: object) -> RigDescription:
+        top = _Section(self, data, '')
+        name = top.string('name')
+        ambient = top.number('ambient_pressure_pa', 50_000.0, 110_000.0)
+        run_dir = top.string('run_dir') if top.has('run_dir') else None
+        top.used.add('run_dir')
+
+        regulators: dict[str, RegulatorSpec] = {}
+        for reg_name, sec in top.named_sections('regulators'):
+            regulators[reg_name] = self.regulator(reg_name, sec, ambient, run_dir)
+
+        board_sec = top.section('valve_board')
+        board = ValveBoardSpec(
+            port=self.port(board_sec, run_dir),
+            baud=board_sec.choice('baud', _BAUD_RATES),
+            channels=board_sec.integer('channels', 1, 64),
+            poll_rate_hz=board_sec.number('poll_rate_hz', 0.0, 100.0, lo_open=True),
+            command_timeout_s=board_sec.number('command_timeout_s', 0.0, 10.0, lo_open=True),
+        )
+        board_sec.done()
+
+        lines: dict[str, LineSpec] = {}
+        channel_owner: dict[int, str] = {}
+        adc_owner: dict[int, str] = {}
+        for line_name, sec in top.named_sections('lines'):
+            line = self.line(line_name, sec, regulators, board)
+            if line.sensor is not None:
+                adc_key = f'{sec.key("sensor")}.adc_channel'
+                if line.sensor.adc_channel in adc_owner:
+                    self.fail(adc_key, f'an analog input no other sensor uses '
+                              f'({adc_owner[line.sensor.adc_channel]} has it)',
+                              line.sensor.adc_channel)
+                adc_owner[line.sensor.adc_channel] = adc_key
+            for attr in ('inlet_channel', 'exhaust_channel'):
+                channel = getattr(line, attr)
+                key = sec.key(attr)
+                if channel in channel_owner:
+                    self.fail(
+                        key,
+                        f'a relay channel no other valve uses ({channel_owner[channel]} has it)',
+                        channel,
+                    )
+                channel_owner[channel] = key
+            lines[line_name] = line
+
+        can_sec = top.section('can')
+        interface = can_sec.choice('interface', _CAN_INTERFACES)
+        if interface == 'slcan':
+            channel = self.port(can_sec, run_dir, 'channel')
+        else:
+            channel = can_sec.string('channel')
+        can = CanSpec(
+            interface=interface, channel=channel, bitrate=can_sec.choice('bitrate', _CAN_BITRATES)
+        )
+        can_sec.done()
+
+        fingers: dict[str, FingerSpec] = {}
+        node_owner: dict[int, str] = {}
+        line_owner: dict[str, str] = {}
+        for finger_name, sec in top.named_sections('fingers'):
+            finger = self.finger(finger_name, sec, lines)
+            if finger.node_id in node_owner:
+                self.fail(
+                    sec.key('node_id'),
+                    f'a CAN node id no other finger uses ({node_owner[finger.node_id]} has it)',
+                    finger.node_id,
+                )
+            node_owner[finger.node_id] = sec.key('node_id')
+            if finger.line in line_owner:
+                self.fail(
+                    sec.key('line'),
+                    f'a jamming line no other finger uses ({line_owner[finger.line]} has it)',
+                    finger.line,
+                )
+            line_owner[finger.line] = sec.key('line')
+            fingers[finger_name] = finger
+
+        lock_sec = top.section('shape_lock')
+        shape_lock = ShapeLockSpec(
+            pressure_line=self.line_ref(lock_sec, 'pressure_line', lines, LineKind.PRESSURE),
+            jamming_line=self.line_ref(lock_sec, 'jamming_line', lines, LineKind.VACUUM),
+            actuator_length_m=lock_sec.number('actuator_length_m', 0.0, 1.0, lo_open=True),
+            jamming=self.structure(lock_sec.section('jamming')),
+        )
+        if shape_lock.jamming_line in line_owner:
+            self.fail(
+                lock_sec.key('jamming_line'),
+                f'a vacuum line no finger uses ({line_owner[shape_lock.jamming_line]} has it)',
+                shape_lock.jamming_line,
+            )
+        lock_sec.done()
+
+        safety = self.safety(top.section('safety'), ambient)
+        behaviour = self.behaviour(
+            top.section('behaviour'), regulators, lines, fingers, shape_lock, safety, ambient
+        )
+
+        wd_sec = top.section('watchdog')
+        watchdog = WatchdogSpec(
+            observation_timeout_s=wd_sec.number('observation_timeout_s', 0.0, 60.0, lo_open=True),
+            heartbeat_timeout_s=wd_sec.number('heartbeat_timeout_s', 0.0, 60.0, lo_open=True),
+            fault_debounce_s=wd_sec.number('fault_debounce_s', 0.0, 10.0),
+            reconnect_backoff_max_s=wd_sec.number(
+                'reconnect_backoff_max_s', 0.0, 600.0, lo_open=True
+            ),
+        )
+        wd_sec.done()
+
+        sim = self.sim(top.section('sim'), lines) if top.has('sim') else None
+        top.used.add('sim')
+        top.done()
+        return RigDescription(
+            source=self.source,
+            name=name,
+            ambient_pressure_pa=ambient,
+            run_dir=run_dir,
+            regulators=_frozen(regulators),
+            valve_board=board,
+            lines=_frozen(lines),
+            can=can,
+            fingers=_frozen(fingers),
+            shape_lock=shape_lock,
+            behaviour=behaviour,
+            safety=safety,
+            watchdog=watchdog,
+            sim=sim,
+        )
+
+    def port(self, sec: _Section, run_dir: str | None, name: str = 'port') -> str:
+        port = sec.string(name)
+        if port.startswith('/') or '://' in port:
+            return port
+        if run_dir is None:
+            self.fail(
+                sec.key(name), 'an absolute path or URL (a relative port needs run_dir)', port
+            )
+        return os.path.join(run_dir, port)
+
+    def regulator(
+        self, name: str, sec: _Section, ambient: float, run_dir: str | None
+    ) -> RegulatorSpec:
+        kind = LineKind[sec.choice('kind', ('vacuum', 'pressure')).upper()]
+        unit_id = sec.string('unit_id')
+        if len(unit_id) != 1 or not ('A' <= unit_id <= 'Z'):
+            self.fail(sec.key('unit_id'), 'one upper-case letter A-Z', unit_id)
+        units = sec.string('device_units')
+        base = units.upper()
+        if base not in _UNIT_BASES and base[-1:] in ('G', 'A', 'V'):
+            base = base[:-1]
+        if base not in _UNIT_BASES:
+            self.fail(
+                sec.key('device_units'),
+                'a pressure unit label such as PSIG, kPa, mbar, inHgV',
+                units,
+            )
+        if kind is LineKind.VACUUM:
+            range_pa = sec.pair('range_pa', -ambient, 0.0)
+        else:
+            range_pa = sec.pair('range_pa', 0.0, 1e6)
+        spec = RegulatorSpec(
+            name=name,
+            kind=kind,
+            port=self.port(sec, run_dir),
+            baud=sec.choice('baud', _BAUD_RATES),
+            unit_id=unit_id,
+            device_units=units,
+            range_pa=range_pa,
+            poll_rate_hz=sec.number('poll_rate_hz', 0.0, 200.0, lo_open=True),
+            command_timeout_s=sec.number('command_timeout_s', 0.0, 10.0, lo_open=True),
+        )
+        sec.done()
+        return spec
+
+    def line(
+        self,
+        name: str,
+        sec: _Section,
+        regulators: Mapping[str, RegulatorSpec],
+        board: ValveBoardSpec,
+    ) -> LineSpec:
+        kind = LineKind[sec.choice('kind', ('vacuum', 'pressure')).upper()]
+        regulator = sec.string('regulator')
+        if regulator not in regulators:
+            self.fail(
+                sec.key('regulator'), f'a regulator name ({", ".join(regulators)})', regulator
+            )
+        if regulators[regulator].kind is not kind:
+            self.fail(
+                sec.key('regulator'),
+                f'a {kind.name.lower()} regulator '
+                f'({regulator} is {regulators[regulator].kind.name.lower()})',
+                regulator,
+            )
+        last = board.channels - 1
+        inlet = sec.integer('inlet_channel', 0, last)
+        exhaust = sec.integer('exhaust_channel', 0, last)
+        state = sec.choice('safe_state', ('PRESSURIZE', 'HOLD', 'VENT'))
+        sensor = None
+        if sec.has('sensor'):
+            sensor_sec = sec.section('sensor')
+            sensor = ChamberSensorSpec(
+                adc_channel=sensor_sec.integer('adc_channel', 0, last),
+                range_pa=sensor_sec.pair('range_pa', -110_000.0, 1.0e7),
+            )
+            sensor_sec.done()
+        spec = LineSpec(
+            name=name,
+            kind=kind,
+            regulator=regulator,
+            inlet_channel=inlet,
+            exhaust_channel=exhaust,
+            safe_state=ValveState[state],
+            sensor=sensor,
+        )
+        sec.done()
+        return spec
+
+    def line_ref(
+        self, sec: _Section, key: str, lines: Mapping[str, LineSpec], kind: LineKind
+    ) -> str:
+        name = sec.string(key)
+        if name not in lines:
+            self.fail(sec.key(key), f'a line name ({", ".join(lines)})', name)
+        if lines[name].kind is not kind:
+            self.fail(
+                sec.key(key),
+                f'a {kind.name.lower()} line ({name} is {lines[name].kind.name.lower()})',
+                name,
+            )
+        return name
+
+    def structure(self, sec: _Section) -> JammingStructureSpec:
+        spec = JammingStructureSpec(
+            n_layers=sec.integer('n_layers', 1, 200),
+            stacks=sec.integer('stacks', 1, 20),
+            gap_m=sec.number('gap_m', 0.0, 0.1),
+            strip_width_m=sec.number('strip_width_m', 0.0, 1.0, lo_open=True),
+            strip_thickness_m=sec.number('strip_thickness_m', 0.0, 0.01, lo_open=True),
+            strip_length_m=sec.number('strip_length_m', 0.0, 1.0, lo_open=True),
+            youngs_modulus_pa=sec.number('youngs_modulus_pa', 0.0, 1e13, lo_open=True),
+            poisson_ratio=sec.number('poisson_ratio', 0.0, 0.5, hi_open=True),
+            friction_coefficient=sec.number('friction_coefficient', 0.0, 5.0, lo_open=True),
+        )
+        sec.done()
+        return spec
+
+    def finger(self, name: str, sec: _Section, lines: Mapping[str, LineSpec]) -> FingerSpec:
+        node_id = sec.integer('node_id', 0, 63)
+        line = self.line_ref(sec, 'line', lines, LineKind.VACUUM)
+        limits = sec.pair('travel_limits_m', -1.0, 1.0)
+        home = sec.number('home_travel_m', limits[0], limits[1])
+        substrate = None
+        if sec.has('substrate_bending_stiffness_nm2'):
+            substrate = sec.number('substrate_bending_stiffness_nm2', 0.0, None, lo_open=True)
+        sec.used.add('substrate_bending_stiffness_nm2')
+        spec = FingerSpec(
+            name=name,
+            node_id=node_id,
+            line=line,
+            travel_per_motor_rev_m=sec.number('travel_per_motor_rev_m', 0.0, 0.1, lo_open=True),
+            torque_to_tension_n_per_nm=sec.number(
+                'torque_to_tension_n_per_nm', 0.0, 1e6, lo_open=True
+            ),
+            travel_limits_m=limits,
+            max_tension_n=sec.number('max_tension_n', 0.0, 1000.0, lo_open=True),
+            home_travel_m=home,
+            max_speed_m_s=sec.number('max_speed_m_s', 0.0, 1.0, lo_open=True),
+            fingertip_radius_m=sec.number('fingertip_radius_m', 0.0, 0.1, lo_open=True),
+            jamming=self.structure(sec.section('jamming')),
+            substrate_bending_stiffness_nm2=substrate,
+        )
+        sec.done()
+        return spec
+
+    def safety(self, sec: _Section, ambient: float) -> SafetyLimits:
+        spec = SafetyLimits(
+            vacuum_limit_pa=sec.number('vacuum_limit_pa', -ambient, 0.0, hi_open=True),
+            pressure_limit_pa=sec.number('pressure_limit_pa', 0.0, 1e6, lo_open=True),
+            pressure_fault_margin_pa=sec.number(
+                'pressure_fault_margin_pa', 0.0, 1e5, lo_open=True
+            ),
+            tension_fault_margin_n=sec.number('tension_fault_margin_n', 0.0, 1000.0),
+            max_cable_speed_m_s=sec.number('max_cable_speed_m_s', 0.0, 1.0, lo_open=True),
+        )
+        sec.done()
+        return spec
+
+    def behaviour(
+        self,
+        sec: _Section,
+        regulators: Mapping[str, RegulatorSpec],
+        lines: Mapping[str, LineSpec],
+        fingers: Mapping[str, FingerSpec],
+        shape_lock: ShapeLockSpec,
+        safety: SafetyLimits,
+        ambient: float,
+    ) -> BehaviourDefaults:
+        def vacuum(key: str, line: str) -> float:
+            lo, hi = regulators[lines[line].regulator].range_pa
+            lo = max(lo, safety.vacuum_limit_pa)
+            return sec.number(key, lo, min(hi, 0.0), hi_open=True)
+
+        def pressure(key: str, line: str) -> float:
+            lo, hi = regulators[lines[line].regulator].range_pa
+            return sec.number(key, max(lo, 0.0), min(hi, safety.pressure_limit_pa), lo_open=True)
+
+        first_line = next(iter(fingers.values())).line
+        min_tension = min(f.max_tension_n for f in fingers.values())
+        max_travel = min(f.travel_limits_m[1] - f.home_travel_m for f in fingers.values())
+        max_speed = min(safety.max_cable_speed_m_s, *(f.max_speed_m_s for f in fingers.values()))
+        jam_vacuum = vacuum('jam_vacuum_pa', first_line)
+        for finger in fingers.values():
+            lo, _ = regulators[lines[finger.line].regulator].range_pa
+            if jam_vacuum < lo:
+                self.fail(
+                    sec.key('jam_vacuum_pa'),
+                    f'a vacuum within the range of {finger.line}',
+                    jam_vacuum,
+                )
+        jam_tolerance = sec.number('jam_tolerance_pa', 0.0, 50_000.0, lo_open=True)
+        threshold = sec.number('jammed_threshold_pa', -ambient, 0.0, hi_open=True)
+        if threshold < jam_vacuum + jam_tolerance:
+            self.fail(
+                sec.key('jammed_threshold_pa'),
+                'a threshold a reached jam vacuum passes '
+                f'(>= jam_vacuum_pa + jam_tolerance_pa = {jam_vacuum + jam_tolerance:g})',
+                threshold,
+            )
+        spec = BehaviourDefaults(
+            jam_vacuum_pa=jam_vacuum,
+            jam_tolerance_pa=jam_tolerance,
+            jam_timeout_s=sec.number('jam_timeout_s', 0.0, 600.0, lo_open=True),
+            jammed_threshold_pa=threshold,
+            vent_threshold_pa=sec.number('vent_threshold_pa', 0.0, -threshold / 2.0, lo_open=True),
+            vent_timeout_s=sec.number('vent_timeout_s', 0.0, 600.0, lo_open=True),
+            lock_actuator_pressure_pa=pressure(
+                'lock_actuator_pressure_pa', shape_lock.pressure_line
+            ),
+            lock_vacuum_pa=vacuum('lock_vacuum_pa', shape_lock.jamming_line),
+            lock_settle_time_s=sec.number('lock_settle_time_s', 0.0, 600.0),
+            lock_tolerance_pa=sec.number('lock_tolerance_pa', 0.0, 50_000.0, lo_open=True),
+            lock_timeout_s=sec.number('lock_timeout_s', 0.0, 600.0, lo_open=True),
+            pinch_target_tension_n=sec.number(
+                'pinch_target_tension_n', 0.0, min_tension, lo_open=True
+            ),
+            wrap_target_tension_n=sec.number(
+                'wrap_target_tension_n', 0.0, min_tension, lo_open=True
+            ),
+            grasp_max_travel_m=sec.number('grasp_max_travel_m', 0.0, max_travel, lo_open=True),
+            grasp_speed_m_s=sec.number('grasp_speed_m_s', 0.0, max_speed, lo_open=True),
+            grasp_timeout_s=sec.number('grasp_timeout_s', 0.0, 600.0, lo_open=True),
+            tension_tolerance_n=sec.number('tension_tolerance_n', 0.0, min_tension, lo_open=True),
+            contact_torque_rise_nm=sec.number('contact_torque_rise_nm', 0.0, 100.0, lo_open=True),
+            contact_stall_travel_m=sec.number('contact_stall_travel_m', 0.0, 0.1, lo_open=True),
+            contact_stall_time_s=sec.number('contact_stall_time_s', 0.0, 60.0, lo_open=True),
+            hold_band_pa=sec.number('hold_band_pa', 0.0, 100_000.0, lo_open=True),
+            release_speed_m_s=sec.number('release_speed_m_s', 0.0, max_speed, lo_open=True),
+            release_timeout_s=sec.number('release_timeout_s', 0.0, 600.0, lo_open=True),
+            home_tolerance_m=sec.number('home_tolerance_m', 0.0, 0.1, lo_open=True),
+            stiffness_timeout_s=sec.number('stiffness_timeout_s', 0.0, 600.0, lo_open=True),
+        )
+        sec.done()
+        return spec
+
+    def sim(self, sec: _Section, lines: Mapping[str, LineSpec]) -> SimSpec:
+        obj_sec = sec.section('object')
+        pos_key = obj_sec.key('position_m')
+        position = obj_sec.raw('position_m')
+        if not isinstance(position, list) or len(position) != 3:
+            self.fail(pos_key, '[x, y, z]: a list of three numbers, m', position)
+        xyz = tuple(self.number(v, f'{pos_key}[{i}]', -10.0, 10.0) for i, v in enumerate(position))
+        obj = SimObjectSpec(
+            shape=obj_sec.choice('shape', ('ball', 'cylinder')),
+            diameter_m=obj_sec.number('diameter_m', 0.0, 2.0, lo_open=True),
+            position_m=(xyz[0], xyz[1], xyz[2]),
+            mass_kg=obj_sec.number('mass_kg', 0.0, 100.0, lo_open=True),
+        )
+        obj_sec.done()
+        pn_sec = sec.section('pneumatics')
+        lines_sec = pn_sec.section('lines')
+        chambers: dict[str, PneumaticLineSpec] = {}
+        for line_name in lines_sec.data:
+            if line_name not in lines:
+                self.fail(lines_sec.key(line_name), f'a line name ({", ".join(lines)})', line_name)
+        for line_name in lines:
+            if not lines_sec.has(line_name):
+                self.fail_missing(lines_sec.key(line_name))
+            ch = lines_sec.section(line_name)
+            chambers[line_name] = PneumaticLineSpec(
+                volume_m3=ch.number('volume_m3', 0.0, 1.0, lo_open=True),
+                leak_conductance_m3_s=ch.number('leak_conductance_m3_s', 0.0, 1.0),
+            )
+            ch.done()
+        lines_sec.done()
+        pneumatics = PneumaticsSpec(
+            regulator_time_constant_s=pn_sec.number(
+                'regulator_time_constant_s', 0.0, 60.0, lo_open=True
+            ),
+            valve_switch_time_s=pn_sec.number('valve_switch_time_s', 0.0, 10.0, lo_open=True),
+            supply_conductance_m3_s=pn_sec.number(
+                'supply_conductance_m3_s', 0.0, 1.0, lo_open=True
+            ),
+            exhaust_conductance_m3_s=pn_sec.number(
+                'exhaust_conductance_m3_s', 0.0, 1.0, lo_open=True
+            ),
+            lines=_frozen(chambers),
+        )
+        pn_sec.done()
+        spec = SimSpec(
+            seed=sec.integer('seed', 0, 2**32 - 1),
+            physics_rate_hz=sec.number('physics_rate_hz', 0.0, 10_000.0, lo_open=True),
+            perturbation_force_n=sec.number('perturbation_force_n', 0.0, 1000.0),
+            object=obj,
+            pneumatics=pneumatics,
+        )
+        sec.done()
+        return spec
+
+
+def _looks_numeric(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _frozen(items: dict[str, Any]) -> Mapping[str, Any]:
+    return MappingProxyType(dict(items))
