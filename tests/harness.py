@@ -1,25 +1,26 @@
 """Process, ROS-graph and leak helpers shared by every test of the workspace (see conftest.py).
 
-``RosProcess`` starts an installed executable exactly as ``ros2 run PKG EXE`` does: the package
-prefix comes from the ament index (``share/ament_index/resource_index/packages/PKG``) and the
-program run is ``PREFIX/lib/PKG/EXE``. Processes get their own process group, log to a file and
-are stopped by pid (SIGINT, then SIGTERM, then SIGKILL) at teardown.
+``start_executable`` starts an installed executable exactly as ``ros2 run PKG EXE`` does (through
+:mod:`jamming_control.bringup.processes`, the code ``jamming up`` uses): the package prefix comes
+from the ament index and the program run is ``PREFIX/lib/PKG/EXE``. Processes get their own
+process group, log to a file and are stopped by pid (SIGINT, then SIGTERM, then SIGKILL) at
+teardown.
 """
 
 from __future__ import annotations
 
-import contextlib
 import fcntl
 import os
 import random
-import signal
-import subprocess
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
+
+from jamming_control.bringup import processes
+from jamming_control.errors import ConfigError
 
 
 class HarnessError(AssertionError):
@@ -62,87 +63,18 @@ def lease_domain(low: int = 120, high: int = 230) -> DomainLease:
 
 
 # --------------------------------------------------------------------------------------------
-# Processes started as `ros2 run` would
+# Processes started as `ros2 run` would: the product's own bring-up code does it.
 
-
-def package_prefix(package: str) -> Path:
-    """Resolve the install prefix of ``package`` through the ament index on AMENT_PREFIX_PATH."""
-    index = 'share/ament_index/resource_index/packages'
-    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
-        if prefix and (Path(prefix) / index / package).is_file():
-            return Path(prefix)
-    raise HarnessError(f"package '{package}' is not in the ament index on AMENT_PREFIX_PATH "
-                       '(source scripts/env.sh after make setup)')
-
-
-def executable_path(package: str, executable: str) -> Path:
-    """Return ``PREFIX/lib/PACKAGE/EXECUTABLE``, as ``ros2 run`` resolves it."""
-    path = package_prefix(package) / 'lib' / package / executable
-    if not os.access(path, os.X_OK):
-        raise HarnessError(f"no executable '{executable}' in {path.parent}")
-    return path
-
-
-@dataclass
-class RosProcess:
-    """One started executable; ``stop()`` is idempotent and always reaps the process group."""
-
-    name: str
-    argv: list[str]
-    log_path: Path
-    process: subprocess.Popen[bytes] = field(repr=False)
-
-    @property
-    def pid(self) -> int:
-        return self.process.pid
-
-    def alive(self) -> bool:
-        return self.process.poll() is None
-
-    def log(self) -> str:
-        return self.log_path.read_text(errors='replace') if self.log_path.exists() else ''
-
-    def tail(self, lines: int = 20) -> str:
-        return '\n'.join(self.log().splitlines()[-lines:])
-
-    def signal(self, sig: int) -> None:
-        if self.alive():
-            os.killpg(self.pid, sig)
-
-    def stop(self, timeout: float = 10.0) -> int | None:
-        """SIGINT, then SIGTERM, then SIGKILL the process group; return the exit code."""
-        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
-            if not self.alive():
-                break
-            try:
-                os.killpg(self.pid, sig)
-            except ProcessLookupError:
-                break
-            try:
-                self.process.wait(wait)
-            except subprocess.TimeoutExpired:
-                continue
-        with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.killpg(self.pid, signal.SIGKILL)  # children left in the group (should be none)
-        return self.process.poll()
+RosProcess = processes.ManagedProcess
 
 
 def start_executable(package: str, executable: str, args: Sequence[str], log_dir: Path,
                      name: str | None = None, env: dict[str, str] | None = None) -> RosProcess:
-    """Start ``package``'s ``executable`` with ``args`` in its own process group."""
-    path = executable_path(package, executable)
-    label = name or executable
-    log_dir.mkdir(parents=True, exist_ok=True)
-    log_path = log_dir / f'{label}-{int(time.monotonic() * 1000)}.log'
-    full_env = dict(os.environ)
-    full_env.update(env or {})
-    full_env.setdefault('PYTHONUNBUFFERED', '1')
-    full_env.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '0')
-    argv = [str(path), *args]
-    with open(log_path, 'wb') as log:
-        process = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=full_env,
-                                   start_new_session=True, stdin=subprocess.DEVNULL)
-    return RosProcess(label, argv, log_path, process)
+    """Start ``package``'s ``executable`` as ``ros2 run`` would (see bringup.processes)."""
+    try:
+        return processes.start(package, executable, args, log_dir, name=name, env=env)
+    except ConfigError as error:
+        raise HarnessError(str(error)) from error
 
 
 def wait_until(predicate: Callable[[], bool], timeout: float, interval: float = 0.05,

@@ -62,3 +62,7 @@ class MessageDefinitionError(BagError):
 
 class BagUsageError(BagError, ValueError):
     """A bag API was called with an argument it refuses (unknown topic, bad rate, ...)."""
+
+
+class StackUnreachableError(JammingControlError):
+    """A node, service or action of the stack did not answer in time (is the stack up?)."""

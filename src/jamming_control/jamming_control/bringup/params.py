@@ -38,7 +38,7 @@ _SAFE = {ValveState.PRESSURIZE: 'pressurize', ValveState.HOLD: 'hold', ValveStat
 
 def _common(rate_hz: float) -> dict[str, Any]:
     return {'autostart': False, 'poll_rate_hz': float(rate_hz),
-            'watchdog_timeout_s': SUPERVISOR_TIMEOUT_S, 'heartbeat_topic': '/jamming/heartbeat'}
+            'watchdog_timeout_s': SUPERVISOR_TIMEOUT_S, 'heartbeat_topic': 'jamming/heartbeat'}
 
 
 def _valve_line(line: LineSpec) -> dict[str, Any]:

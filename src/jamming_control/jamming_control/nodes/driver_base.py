@@ -36,6 +36,7 @@ from rclpy.executors import (
     MultiThreadedExecutor,
     SingleThreadedExecutor,
 )
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
@@ -84,6 +85,13 @@ class DriverNode(LifecycleNode):
 
     def __init__(self, node_name: str, device_name: str, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
+        # rclpy's change_state service lets RCLError escape for a transition that does not exist
+        # in the current state (e.g. configure while active), and the executor then ends the
+        # whole process (ros2/rclpy#1209, fixed upstream by ros2/rclpy#1319 but not in the
+        # pinned Jazzy wheel): refuse such a request with success=false instead.
+        self._service_change_state.callback = self._refusing_unknown_transitions(
+            self._service_change_state.callback)
+        self._lifecycle_publishers: list[Any] = []
         self.device_name = device_name
         self.params = Params(self)
         self.autostart = self.params.boolean(
@@ -95,7 +103,7 @@ class DriverNode(LifecycleNode):
             'safe state after this long without a command or supervisor heartbeat, s '
             '(0 disables; armed by the first command or heartbeat)', 0.0, 3600.0)
         self.heartbeat_topic = self.params.string(
-            'heartbeat_topic', '/jamming/heartbeat', 'supervisor heartbeat (std_msgs/Header)')
+            'heartbeat_topic', 'jamming/heartbeat', 'supervisor heartbeat (std_msgs/Header)')
         self.diagnostics_period_s = self.params.floating(
             'diagnostics_period_s', 1.0, 'period of /diagnostics messages, s', 0.05, 60.0)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -106,6 +114,7 @@ class DriverNode(LifecycleNode):
         self._watchdog_tripped = ''
         self._last_report: LinkReport | None = None
         self._last_poll_error = ''
+        self._connection_since = Time()
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.connection_pub = self.create_publisher(Connection, '~/connection', LATCHED_QOS)
         self.create_subscription(Header, self.heartbeat_topic, self._on_heartbeat, 10)
@@ -135,6 +144,26 @@ class DriverNode(LifecycleNode):
     def device_report(self) -> LinkReport: ...
 
     # ---------------------------------------------------------------- lifecycle
+    def create_lifecycle_publisher(self, *args: Any, **kwargs: Any) -> Any:
+        """As LifecycleNode's, but remembered so :meth:`finish` can silence it at exit."""
+        publisher = super().create_lifecycle_publisher(*args, **kwargs)
+        self._lifecycle_publishers.append(publisher)
+        return publisher
+
+    def _refusing_unknown_transitions(self, callback: Callable[[Any, Any], Any]
+                                      ) -> Callable[[Any, Any], Any]:
+        def change_state(request: Any, response: Any) -> Any:
+            try:
+                return callback(request, response)
+            except _rclpy.RCLError as error:
+                self.get_logger().warning(
+                    f'change_state: transition {request.transition.id} '
+                    f"'{request.transition.label}' refused: {error}")
+                response.success = False
+                return response
+
+        return change_state
+
     def _do_autostart(self) -> None:
         self.destroy_timer(self._autostart_timer)
         self._autostart_timer = None
@@ -188,6 +217,13 @@ class DriverNode(LifecycleNode):
     def finish(self, reason: str) -> None:
         """Safe state and close, for shutdown, error and process exit; idempotent."""
         self._stop_polling()
+        if not self.context.ok():
+            # Process exit after SIGINT/SIGTERM: rclpy's signal handler has shut the context
+            # down, so publishing a reading from device_safe_state() would raise RCLError
+            # ("publisher's context is invalid") half-way through the safe state, skip the
+            # close and end the process with a traceback. Nobody can receive it anyway.
+            for publisher in self._lifecycle_publishers:
+                publisher.on_deactivate(None)
         if self._configured:
             self.get_logger().info(f'{reason}: safe state: {self.go_safe(reason)}')
         self._safe_close()
@@ -273,20 +309,38 @@ class DriverNode(LifecycleNode):
     def stamp(self) -> Time:
         return self.get_clock().now().to_msg()
 
+    def connection_message(self, report: LinkReport) -> Connection:
+        """``report`` as a Connection message; ``since`` is when its state was entered."""
+        previous = self._last_report
+        if previous is None or (previous.state, previous.detail) != (report.state,
+                                                                     report.detail):
+            since = self.stamp()  # a state not published yet is entered now
+        else:
+            since = self._connection_since
+        return Connection(device=self.device_name, state=report.state, detail=report.detail,
+                          reconnects=report.reconnects, rx_errors=report.rx_errors, since=since)
+
     def publish_connection(self, force: bool = False) -> None:
-        """Publish ``~/connection`` when the link report changed (or when forced)."""
+        """Publish ``~/connection`` when the link report changed (or when forced).
+
+        A change of state or detail, and also of the rx_errors / reconnects counters, is
+        published (the topic is latched: a late subscriber must not read stale counters);
+        ``since`` stays the time the current state was entered.
+        """
         report = self.device_report() if self._configured else LinkReport(
             Connection.STATE_DISCONNECTED, 'not configured')
         previous = self._last_report
-        if not force and previous is not None and (previous.state, previous.detail) == (
-                report.state, report.detail):
+        if not force and previous is not None and (
+                previous.state, previous.detail, previous.rx_errors, previous.reconnects) == (
+                report.state, report.detail, report.rx_errors, report.reconnects):
             self._last_report = report
             return
+        message = self.connection_message(report)
+        self._connection_since = message.since
         self._last_report = report
-        self.connection_pub.publish(Connection(
-            device=self.device_name, state=report.state, detail=report.detail,
-            reconnects=report.reconnects, rx_errors=report.rx_errors, since=self.stamp()))
-        if previous is not None:
+        self.connection_pub.publish(message)
+        if previous is not None and (previous.state, previous.detail) != (report.state,
+                                                                          report.detail):
             self.publish_diagnostics()
 
     def publish_diagnostics(self) -> None:

@@ -176,9 +176,8 @@ class RegulatorNode(DriverNode):
             setpoint_pa=reading.setpoint_gauge_pa, measured_pa=reading.pressure_gauge_pa,
             valid=True, valve_state=LineState.VALVE_UNKNOWN, status_codes=list(reading.status),
             hold=reading.held,
-            connection=Connection(device=self.device_name, state=report.state,
-                                  detail=report.detail, reconnects=report.reconnects,
-                                  rx_errors=report.rx_errors, since=header.stamp)))
+            # ``since`` is when the connection state was entered, not this reading's stamp.
+            connection=self.connection_message(report)))
 
 
 def main(args: list[str] | None = None) -> int:

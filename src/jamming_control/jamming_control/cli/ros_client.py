@@ -1,0 +1,192 @@
+"""A small rclpy client for the ``jamming`` CLI: services, actions, topics, with timeouts.
+
+One node per CLI process, spun by a background executor thread; every call blocks the calling
+thread until its answer or its timeout. Ctrl-C during an action cancels the goal and waits for
+the cancel result, so the rig is left in the hold state the result names.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import rclpy
+from rclpy.action import ActionClient
+from rclpy.context import Context
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.signals import SignalHandlerOptions
+
+from jamming_control.errors import JammingControlError, StackUnreachableError
+
+
+class GoalCancelled(JammingControlError):  # noqa: N818  (a condition, not a failure)
+    """The user cancelled a goal with Ctrl-C; ``result`` holds the goal's final result."""
+
+    def __init__(self, result: Any) -> None:
+        super().__init__('cancelled by the user')
+        self.result = result
+
+
+def import_type(name: str) -> Any:
+    """Import a ROS interface type from ``pkg/msg/Type`` (or ``pkg/srv/...``, ``pkg/action``).
+
+    :raises JammingControlError: the name is malformed or the type is not installed.
+    """
+    parts = name.split('/')
+    if len(parts) == 2:
+        parts = [parts[0], 'msg', parts[1]]
+    if len(parts) != 3 or not all(parts):
+        raise JammingControlError(f"interface type '{name}' is not of the form pkg/msg/Type")
+    try:
+        return getattr(importlib.import_module(f'{parts[0]}.{parts[1]}'), parts[2])
+    except (ImportError, AttributeError) as error:
+        raise JammingControlError(f"interface type '{name}' is not installed: {error}") from error
+
+
+def message_to_dict(msg: Any) -> Any:
+    """A message as plain Python data (dicts, lists, numbers, strings) for YAML/JSON output."""
+    if hasattr(msg, 'get_fields_and_field_types'):
+        return {field: message_to_dict(getattr(msg, field))
+                for field in msg.get_fields_and_field_types()}
+    if isinstance(msg, (list, tuple)) or type(msg).__name__ == 'ndarray':
+        return [message_to_dict(item) for item in msg]
+    if isinstance(msg, (bytes, bytearray)):
+        return list(msg)
+    if hasattr(msg, 'tolist'):
+        return msg.tolist()
+    return msg
+
+
+class RosClient:
+    """Context manager: ``with RosClient() as ros: ros.call(...)``."""
+
+    def __init__(self, name: str = 'jamming_cli') -> None:
+        os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        self.context = Context()
+        # No rclpy signal handlers: Ctrl-C must reach the CLI as KeyboardInterrupt so it can
+        # cancel the running goal while the context still works.
+        rclpy.init(context=self.context, args=[], signal_handler_options=SignalHandlerOptions.NO)
+        self.node = Node(f'{name}_{os.getpid()}', context=self.context)
+        self.executor = MultiThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, name='jamming-cli-spin', daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except Exception:
+            return
+
+    def __enter__(self) -> RosClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop spinning and shut the context down (idempotent)."""
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self.context.try_shutdown()
+        self._thread.join(timeout=2.0)
+
+    # ---------------------------------------------------------------- services
+    def call(self, srv_type: Any, name: str, request: Any, timeout: float = 10.0) -> Any:
+        """Call a service; raise StackUnreachableError when it is absent or silent."""
+        client = self.node.create_client(srv_type, name)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise StackUnreachableError(f'service {name} is not available (is the stack '
+                                            'up? try: jamming up)')
+            future = client.call_async(request)
+            deadline = time.monotonic() + timeout
+            while not future.done():
+                if time.monotonic() > deadline:
+                    raise StackUnreachableError(f'service {name} did not answer in {timeout} s')
+                time.sleep(0.01)
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    # ---------------------------------------------------------------- actions
+    def send_goal(self, action_type: Any, name: str, goal: Any,
+                  on_feedback: Callable[[Any], None] | None = None,
+                  timeout: float = 600.0) -> Any:
+        """Send a goal and wait for its result; Ctrl-C cancels it (raises GoalCancelled)."""
+        client = ActionClient(self.node, action_type, name)
+        try:
+            if not client.wait_for_server(timeout_sec=10.0):
+                raise StackUnreachableError(f'action {name} is not available (is the stack '
+                                            'up? try: jamming up)')
+            callback = (lambda fb: on_feedback(fb.feedback)) if on_feedback else None
+            sent = client.send_goal_async(goal, feedback_callback=callback)
+            handle = self._wait(sent, 10.0, f'action {name} did not accept the goal')
+            if not handle.accepted:
+                raise JammingControlError(f'action {name} rejected the goal')
+            result_future = handle.get_result_async()
+            try:
+                return self._wait(result_future, timeout, f'action {name} timed out').result
+            except KeyboardInterrupt:
+                handle.cancel_goal_async()
+                result = self._wait(result_future, 30.0, f'action {name} did not end after '
+                                    'the cancel').result
+                raise GoalCancelled(result) from None
+        finally:
+            client.destroy()
+
+    @staticmethod
+    def _wait(future: Any, timeout: float, message: str) -> Any:
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise StackUnreachableError(message)
+            time.sleep(0.01)
+        return future.result()
+
+    # ---------------------------------------------------------------- topics
+    def topic_type(self, topic: str, timeout: float = 5.0) -> str:
+        """The type name of a topic in the graph (``pkg/msg/Type``)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            for name, types in self.node.get_topic_names_and_types():
+                if name == topic and types:
+                    return str(types[0])
+            if time.monotonic() > deadline:
+                raise StackUnreachableError(f'topic {topic} has no publisher (is the stack up?)')
+            time.sleep(0.1)
+
+    def qos_for(self, topic: str) -> QoSProfile:
+        """A subscription QoS compatible with the topic's publishers (latched topics latch)."""
+        infos = self.node.get_publishers_info_by_topic(topic)
+        qos = QoSProfile(depth=10)
+        if infos and all(i.qos_profile.durability.name == 'TRANSIENT_LOCAL' for i in infos):
+            qos.durability = infos[0].qos_profile.durability
+        if infos and any(i.qos_profile.reliability.name == 'BEST_EFFORT' for i in infos):
+            qos.reliability = infos[0].qos_profile.reliability.__class__.BEST_EFFORT
+        return qos
+
+    def messages(self, msg_type: Any, topic: str, count: int, timeout: float,
+                 qos: QoSProfile | None = None) -> list[Any]:
+        """Collect up to ``count`` messages (fewer if ``timeout`` s pass)."""
+        received: list[Any] = []
+        arrived = threading.Event()
+
+        def store(msg: Any) -> None:
+            received.append(msg)
+            if len(received) >= count:
+                arrived.set()
+
+        subscription = self.node.create_subscription(msg_type, topic, store,
+                                                     qos or QoSProfile(depth=10))
+        try:
+            arrived.wait(timeout)
+        finally:
+            self.node.destroy_subscription(subscription)
+        return received[:count]

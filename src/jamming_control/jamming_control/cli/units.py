@@ -1,0 +1,80 @@
+"""Quantities on the command line: ``85kPa``, ``-85000 Pa``, ``16 kPa``, ``12mm``, ``5 N``.
+
+Pure (no ROS). Every value is converted to SI; a number without a unit is refused so that
+``85`` never silently means 85 Pa when the user meant 85 kPa.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+from jamming_control.errors import ConfigError
+
+_QUANTITY = re.compile(r'^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([A-Za-z^0-9]*)\s*$')
+
+PRESSURE_UNITS = {'pa': 1.0, 'kpa': 1.0e3, 'mpa': 1.0e6, 'bar': 1.0e5, 'mbar': 100.0,
+                  'psi': 6894.757293168, 'psig': 6894.757293168}
+LENGTH_UNITS = {'m': 1.0, 'mm': 1.0e-3, 'cm': 1.0e-2}
+FORCE_UNITS = {'n': 1.0}
+TIME_UNITS = {'s': 1.0, 'ms': 1.0e-3}
+STIFFNESS_UNITS = {'nm2': 1.0, 'nm^2': 1.0, 'n*m^2': 1.0, 'nmm2': 1.0e-6}
+
+
+def parse_quantity(text: str, units: dict[str, float], what: str) -> float:
+    """Parse ``text`` as a number with one of ``units``; return the SI value.
+
+    :raises ConfigError: no unit, an unknown unit, or not a finite number (names ``what``).
+    """
+    match = _QUANTITY.match(text)
+    if match is None:
+        raise ConfigError(f"{what}: '{text}' is not a number with a unit "
+                          f"(e.g. 85kPa; units: {', '.join(units)})")
+    value, unit = float(match.group(1)), match.group(2).lower()
+    if not unit:
+        raise ConfigError(f"{what}: '{text}' has no unit; write it with one of: "
+                          f"{', '.join(units)} (e.g. {match.group(1)}{next(iter(units))})")
+    if unit not in units:
+        raise ConfigError(f"{what}: unknown unit '{match.group(2)}' in '{text}'; use one of: "
+                          f"{', '.join(units)}")
+    result = value * units[unit]
+    if not math.isfinite(result):
+        raise ConfigError(f"{what}: '{text}' is not finite")
+    return result
+
+
+def pressure(text: str, what: str = 'pressure') -> float:
+    """A pressure in Pa."""
+    return parse_quantity(text, PRESSURE_UNITS, what)
+
+
+def vacuum_gauge(text: str, what: str = 'vacuum') -> float:
+    """A vacuum given as its magnitude below ambient (``85kPa``) -> signed gauge Pa (-85000).
+
+    :raises ConfigError: a negative magnitude (write the depth of the vacuum, e.g. 85kPa).
+    """
+    value = pressure(text, what)
+    if value < 0.0:
+        raise ConfigError(f"{what}: give the depth of the vacuum as a positive value "
+                          f"(e.g. 85kPa for -85 kPa gauge), got '{text}'")
+    return -value
+
+
+def length(text: str, what: str = 'length') -> float:
+    """A length in m."""
+    return parse_quantity(text, LENGTH_UNITS, what)
+
+
+def force(text: str, what: str = 'force') -> float:
+    """A force in N."""
+    return parse_quantity(text, FORCE_UNITS, what)
+
+
+def duration(text: str, what: str = 'duration') -> float:
+    """A time in s."""
+    return parse_quantity(text, TIME_UNITS, what)
+
+
+def stiffness(text: str, what: str = 'bending stiffness') -> float:
+    """A bending stiffness E I in N m^2 (``0.005Nm2``)."""
+    return parse_quantity(text, STIFFNESS_UNITS, what)

@@ -1,0 +1,208 @@
+"""``jamming up``: the bring-up of ``rig.launch.py`` without ``ros2 launch``.
+
+From the same rig description and the same generated parameters as the launch file: start the
+simulated rig (``--sim``) and wait for its device paths, start every driver node as its own
+process exactly as ``ros2 run`` would, drive each through configure and activate with the
+standard lifecycle services, start the mode manager (and the recorder), show which nodes are up,
+then wait. Ctrl-C (or ``--exit-after``) stops everything in reverse order with SIGINT so every
+driver puts its device into the safe state. A node that does not come up ends the bring-up with
+its name and the last lines of its log.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+from jamming_sim.errors import RigConfigError
+from jamming_sim.rig_description import RigDescription, load_rig_description, parse_rig_description
+
+from jamming_control.bringup import processes
+from jamming_control.bringup.params import (
+    MODE_MANAGER_NODE,
+    SIM_NODE,
+    TURNBUCKLE_NODE,
+    VALVE_NODE,
+    node_parameters,
+)
+from jamming_control.errors import ConfigError, JammingControlError
+
+EXIT_OK, EXIT_FAILED = 0, 1
+
+
+class BringUpError(JammingControlError):
+    """A node did not come up; the message names it and quotes its log."""
+
+
+def _default_config(sim: bool) -> str:
+    name = 'rig_sim.yaml' if sim else 'rig_real.yaml'
+    local = Path('config') / name
+    if local.is_file():
+        return str(local)
+    share = processes.package_prefix('jamming_control') / 'share/jamming_control/config' / name
+    return str(share)
+
+
+def prepare(args: argparse.Namespace, work: Path) -> tuple[RigDescription, str, Path]:
+    """Load the rig description (with a run_dir override) and write the parameter file."""
+    config = args.config or _default_config(args.sim)
+    rig_path = config
+    if args.sim and args.run_dir:
+        with open(config) as stream:
+            data = yaml.safe_load(stream)
+        data['run_dir'] = os.path.abspath(args.run_dir)
+        rig_path = str(work / Path(config).name)
+        with open(rig_path, 'w') as stream:
+            yaml.safe_dump(data, stream, sort_keys=False)
+        description = parse_rig_description(data, rig_path)
+    else:
+        description = load_rig_description(config)
+    if args.sim and description.sim is None:
+        raise ConfigError(f'{config}: --sim needs a rig description with a sim section')
+    params_path = work / 'params.yaml'
+    with open(params_path, 'w') as stream:
+        yaml.safe_dump(node_parameters(description, rig_path), stream, sort_keys=False)
+    return description, rig_path, params_path
+
+
+class BringUp:
+    """The processes of one bring-up; :meth:`stop` is idempotent."""
+
+    def __init__(self, log_dir: Path) -> None:
+        self.log_dir = log_dir
+        self.started: list[processes.ManagedProcess] = []
+
+    def start(self, package: str, executable: str, name: str, params: Path,
+              extra: list[str] | None = None) -> processes.ManagedProcess:
+        args = ['--ros-args', '-r', f'__node:={name}', '--params-file', str(params),
+                *(extra or [])]
+        process = processes.start(package, executable, args, self.log_dir, name=name)
+        self.started.append(process)
+        print(f'  started {name:<20} pid {process.pid:<7} log {process.log_path}', flush=True)
+        return process
+
+    def check_alive(self) -> None:
+        for process in self.started:
+            if not process.alive():
+                raise BringUpError(f'node {process.name} exited with code '
+                                   f'{process.process.returncode}; last log lines:\n'
+                                   f'{process.tail()}')
+
+    def stop(self) -> None:
+        for process in reversed(self.started):
+            if process.alive():
+                code = process.stop()
+                print(f'  stopped {process.name:<20} exit code {code}', flush=True)
+        self.started.clear()
+
+
+def _wait_for_paths(bring: BringUp, paths: list[str], process: processes.ManagedProcess,
+                    timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while not all(os.path.exists(p) for p in paths):
+        bring.check_alive()
+        if time.monotonic() > deadline:
+            missing = [p for p in paths if not os.path.exists(p)]
+            raise BringUpError(f'node {process.name} did not create {", ".join(missing)} within '
+                               f'{timeout:.0f} s; last log lines:\n{process.tail()}')
+        time.sleep(0.1)
+
+
+def _activate(ros: Any, bring: BringUp, process: processes.ManagedProcess,
+              timeout: float) -> None:
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+
+    for transition, label in ((Transition.TRANSITION_CONFIGURE, 'configure'),
+                              (Transition.TRANSITION_ACTIVATE, 'activate')):
+        deadline = time.monotonic() + timeout
+        while True:
+            bring.check_alive()
+            try:
+                response = ros.call(ChangeState, f'/{process.name}/change_state',
+                                    ChangeState.Request(transition=Transition(id=transition)),
+                                    timeout=2.0)
+                break
+            except JammingControlError:
+                if time.monotonic() > deadline:
+                    raise BringUpError(f'node {process.name} offers no lifecycle service after '
+                                       f'{timeout:.0f} s; last log lines:\n'
+                                       f'{process.tail()}') from None
+        if not response.success:
+            raise BringUpError(f'node {process.name} refused to {label}; last log lines:\n'
+                               f'{process.tail()}')
+    print(f'  active  {process.name}', flush=True)
+
+
+def _wait_for_mode(ros: Any, bring: BringUp, timeout: float) -> str:
+    from jamming_control.nodes.driver_base import LATCHED_QOS
+    from jamming_interfaces.msg import GrasperState
+
+    deadline = time.monotonic() + timeout
+    mode = 'no grasper_state'
+    while time.monotonic() < deadline:
+        bring.check_alive()
+        states = ros.messages(GrasperState, 'grasper_state', 1, 1.0, LATCHED_QOS)
+        if states:
+            mode = states[0].mode_name
+            if states[0].mode != GrasperState.MODE_STARTING:
+                return mode
+    return mode
+
+
+def bring_up(args: argparse.Namespace) -> int:
+    """Entry point of ``jamming up``: bring the stack up, wait, stop it; return the exit code."""
+    from jamming_control.cli.ros_client import RosClient
+
+    log_dir = Path(args.log_dir) / time.strftime('%Y%m%d-%H%M%S')
+    log_dir.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix='jamming_up_', dir=log_dir))
+    description, rig_path, params = prepare(args, work)
+    print(f"bringing up rig '{description.name}' from {rig_path} (logs in {log_dir})",
+          flush=True)
+    bring = BringUp(log_dir)
+    t0 = time.monotonic()
+    try:
+        if args.sim:
+            sim = bring.start('jamming_sim', 'sim_rig', SIM_NODE, params)
+            ports = [r.port for r in description.regulators.values()]
+            ports += [description.valve_board.port]
+            if description.can.interface == 'slcan':
+                ports.append(description.can.channel)
+            _wait_for_paths(bring, ports, sim, 30.0)
+        drivers = [bring.start('jamming_control', 'regulator_node', name, params)
+                   for name in description.regulators]
+        drivers.append(bring.start('jamming_control', 'valve_node', VALVE_NODE, params))
+        drivers.append(bring.start('jamming_control', 'turnbuckle_node', TURNBUCKLE_NODE,
+                                   params))
+        with RosClient('jamming_up') as ros:
+            for process in drivers:
+                _activate(ros, bring, process, 30.0)
+            bring.start('jamming_control', 'mode_manager', MODE_MANAGER_NODE, params)
+            if args.record:
+                bring.start('jamming_control', 'recorder', 'recorder', params,
+                            ['-p', 'autostart:=true', '-p', 'all_topics:=true',
+                             '-p', f'output_root:={os.path.abspath(args.bag_dir)}',
+                             '-p', f'rig_description:={os.path.abspath(rig_path)}'])
+            mode = _wait_for_mode(ros, bring, 30.0)
+        print(f'up in {time.monotonic() - t0:.1f} s: {len(bring.started)} nodes, mode {mode}. '
+              'Ctrl-C stops everything.', flush=True)
+        deadline = time.monotonic() + args.exit_after if args.exit_after > 0 else None
+        while deadline is None or time.monotonic() < deadline:
+            bring.check_alive()
+            time.sleep(0.2)
+        return EXIT_OK
+    except KeyboardInterrupt:
+        print('\nstopping (Ctrl-C)', flush=True)
+        return EXIT_OK
+    except (BringUpError, ConfigError, RigConfigError) as error:
+        print(f'bring-up failed: {error}', file=sys.stderr, flush=True)
+        return EXIT_FAILED
+    finally:
+        bring.stop()
