@@ -1,0 +1,192 @@
+"""Shape-lock actuator, fingers, cable, contact and grasp against hand-derived expectations."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from jamming_sim.rig import Rig
+from jamming_sim.rig_description import RigDescription, load_rig_description
+
+CONFIG = Path(__file__).resolve().parents[3] / 'config' / 'rig_sim.yaml'
+
+
+def description(**object_changes: object) -> RigDescription:
+    """config/rig_sim.yaml, optionally with the sim object changed."""
+    desc = load_rig_description(CONFIG)
+    assert desc.sim is not None
+    if not object_changes:
+        return desc
+    obj = dataclasses.replace(desc.sim.object, **object_changes)
+    return dataclasses.replace(desc, sim=dataclasses.replace(desc.sim, object=obj))
+
+
+def pull_to_tension(rig: Rig, tension_n: float) -> None:
+    """Set every finger's cable travel so its tension is ``tension_n`` (bisection on travel)."""
+    for finger in rig.fingers:
+        lo, hi = 0.0, 0.2
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if finger.tension_at(mid) < tension_n:
+                lo = mid
+            else:
+                hi = mid
+        rig.set_cable_travel(finger.name, hi)
+    rig.step()
+
+
+def r_squared(reference: np.ndarray, present: np.ndarray) -> float:
+    # Coefficient of determination over 2-D points, as the paper compared its traced arcs.
+    return 1.0 - float(np.sum((reference - present) ** 2)) / float(
+        np.sum((reference - reference.mean(axis=0)) ** 2))
+
+
+def jammed_rig(vacuum_lines: tuple[str, ...], **object_changes: object) -> Rig:
+    rig = Rig(description(**object_changes), rate_hz=200.0)
+    rig.command_regulator('vacuum_regulator', -85_000.0)
+    rig.command_regulator('pressure_regulator', 16_000.0)
+    for line in vacuum_lines:
+        rig.command_line(line, True, False)
+    rig.run_for(10.0)
+    return rig
+
+
+# ---------------------------------------------------------------------------- shape lock
+def shape_lock_cycle(with_vacuum: bool) -> tuple[Rig, np.ndarray, float]:
+    rig = Rig(description(), rate_hz=200.0)
+    rig.command_regulator('vacuum_regulator', -85_000.0)
+    rig.command_regulator('pressure_regulator', 16_000.0)
+    rig.command_line('actuator', True, False)
+    rig.run_for(12.0)  # 9 fill time constants of the 40 mL actuator
+    pressurized = rig.actuator.arc()
+    angle = rig.actuator.bend_angle_rad
+    if with_vacuum:
+        rig.command_line('lock', True, False)
+        rig.run_for(10.0)
+    rig.command_line('actuator', False, True)
+    rig.run_for(10.0)
+    return rig, pressurized, angle
+
+
+def test_the_pressurized_actuator_reaches_its_reference_bend_at_16_kpa() -> None:
+    _rig, _, angle = shape_lock_cycle(with_vacuum=False)
+    # ActuatorParams: 90 degrees at the paper's 16 kPa, unjammed.
+    assert angle == pytest.approx(math.pi / 2.0, rel=1e-3)
+
+
+def test_a_shape_locked_before_depressurizing_keeps_r2_above_098() -> None:
+    rig, pressurized, angle = shape_lock_cycle(with_vacuum=True)
+    # Jammed stack EI_on = E b (n h)^3 / 12 = 6e9 * 0.015 * 0.002^3 / 12 = 0.06 N m^2,
+    # unjammed 0.06 / 400; elastomer 4.4e-4 N m^2. The restoring moment EI_a kappa = 5.8e-3 N m is
+    # below the pre-slip moment mu P b H l / 3 = 0.65 * 85e3 * 0.015 * 0.002 * 0.12 / 3 = 0.066
+    # N m, so the shape springs back only elastically: by EI_x / (EI_x + EI_a + EI_off).
+    ei_on, ei_off, ei_a = 0.06, 0.06 / 400.0, 4.4e-4
+    retained = (ei_on - ei_off) / (ei_on - ei_off + ei_a + ei_off)
+    assert rig.actuator.bend_angle_rad == pytest.approx(angle * retained, rel=1e-3)
+    assert r_squared(pressurized, rig.actuator.arc()) >= 0.98
+    # The reported R^2 uses the arc at the pressure peak (it keeps creeping up to 16 kPa).
+    assert rig.snapshot().shape_retention_r2 == pytest.approx(
+        r_squared(pressurized, rig.actuator.arc()), abs=1e-4)
+
+
+def test_without_vacuum_the_actuator_returns_and_r2_drops_well_below() -> None:
+    rig, pressurized, _ = shape_lock_cycle(with_vacuum=False)
+    assert abs(rig.actuator.bend_angle_rad) < 0.01
+    assert r_squared(pressurized, rig.actuator.arc()) < 0.5
+    assert rig.snapshot().shape_retention_r2 < 0.5
+
+
+# ---------------------------------------------------------------------------- fingers
+# Config finger: 3 stacks of 20 x 0.1 mm copy paper (E 6 GPa, b 20 mm, 30 mm long), 1 mm gaps:
+# L = 92 mm; EI_on = 6e9 * 0.02 * 0.002^3 / 12 = 0.08 N m^2, EI_off = 2e-4, substrate the
+# geometric mean 0.004 N m^2. Cable arm 2.5 mm, cable stiffness 5 kN/m (FingerParams).
+EI_ON, EI_OFF, EI_S, LENGTH = 0.08, 2e-4, 0.004, 0.092
+ARM, K_CABLE = 2.5e-3, 5.0e3
+FAR = {'position_m': (0.0, 1.0, 0.0)}  # object out of reach: free bending
+
+
+def test_unjammed_cable_tension_is_the_series_spring_of_cable_and_finger() -> None:
+    rig = Rig(description(**FAR), rate_hz=200.0)
+    rig.set_cable_travel('left', 0.002)
+    rig.step()
+    # delta = T / k_c + arm * theta,  theta = T arm L / EI  =>  T = k_c delta / (1 + k_c arm^2 C)
+    compliance = LENGTH / (EI_S + EI_OFF)
+    expected = K_CABLE * 0.002 / (1.0 + K_CABLE * ARM**2 * compliance)
+    finger = rig.finger_by_name['left']
+    assert finger.tension_n == pytest.approx(expected, rel=1e-3)
+    # The motor sees it as load torque through torque_to_tension_n_per_nm = 1350 N/(N m), at
+    # 0.002 m / 0.0014 m per rev of motor position.
+    assert finger.load_torque(0.002 / 0.0014) == pytest.approx(expected / 1350.0, rel=1e-3)
+
+
+def test_jammed_fingers_bend_at_the_gaps_with_many_times_the_unjammed_discreteness() -> None:
+    free = Rig(description(**FAR), rate_hz=200.0)
+    pull_to_tension(free, 5.0)
+    jammed = jammed_rig(('finger_left',), **FAR)
+    pull_to_tension(jammed, 5.0)
+    disc_free = free.snapshot().fingers[0].shape.discreteness
+    disc_jammed = jammed.snapshot().fingers[0].shape.discreteness
+    # Pre-slip (M = 12.5 mN m < the slip moment): max / mean curvature, gaps 2 x 1 mm at EI_S.
+    mean_jammed = (0.09 / (EI_S + EI_ON) + 0.002 / EI_S) / LENGTH
+    mean_free = (0.09 / (EI_S + EI_OFF) + 0.002 / EI_S) / LENGTH
+    assert disc_jammed == pytest.approx((1.0 / EI_S) / mean_jammed, rel=1e-3)
+    assert disc_free == pytest.approx((1.0 / EI_S) / mean_free, rel=1e-3)
+    assert disc_jammed > 10.0 * disc_free
+    curvature = jammed.snapshot().fingers[0].shape.curvature
+    assert curvature.max() == pytest.approx(5.0 * ARM / EI_S, rel=1e-3)  # at a gap
+
+
+def test_contact_stiffens_the_cable_so_the_motor_feels_the_stall() -> None:
+    rig = Rig(description(), rate_hz=200.0)
+    finger = rig.finger_by_name['left']
+    law = finger.law
+    assert law is not None and law.contact is not None
+    before = (finger.tension_at(law.contact.travel_m - 1e-4)
+              - finger.tension_at(law.contact.travel_m - 2e-4)) / 1e-4
+    after = (finger.tension_at(law.contact.travel_m + 2e-4)
+             - finger.tension_at(law.contact.travel_m + 1e-4)) / 1e-4
+    # Free bending: the series spring of cable and finger (unjammed, C = L / EI).
+    assert before == pytest.approx(1.0 / (1.0 / K_CABLE + ARM**2 * LENGTH / (EI_S + EI_OFF)),
+                                   rel=2e-3)
+    assert after > 1.2 * before  # the blocked finger takes less of the travel
+    rig.set_cable_travel('left', law.contact.travel_m + 1e-3)
+    rig.step()
+    assert rig.snapshot().fingers[0].contact_force_n > 0.0
+
+
+# ---------------------------------------------------------------------------- grasps
+def test_a_wrap_on_a_200_mm_ball_holds_without_vacuum() -> None:
+    rig = Rig(description(diameter_m=0.2, position_m=(0.0, 0.03, 0.0), mass_kg=0.05),
+              rate_hz=200.0)
+    pull_to_tension(rig, 20.0)
+    grasp = rig.snapshot().grasp
+    assert all(f > 0.0 for f in grasp.contact_forces_n)
+    assert grasp.holding_force_n >= 0.05 * 9.81 + 0.5
+    assert grasp.held
+    assert rig.perturb(0.5)
+
+
+def test_a_jammed_pinch_on_the_25_mm_ball_holds_the_configured_perturbation() -> None:
+    rig = jammed_rig(('finger_left', 'finger_right'))
+    pull_to_tension(rig, 30.0)
+    grasp = rig.snapshot().grasp
+    assert grasp.held and grasp.holding_force_n >= 0.01 * 9.81 + 0.5
+    assert rig.perturb(0.5)
+    assert not rig.perturb(10.0 * grasp.holding_force_n)
+    assert rig.snapshot().object_position_m[1] > 0.092  # dislodged, out of the fingers
+    assert not rig.snapshot().grasp.held
+
+
+@pytest.mark.xfail(strict=True, reason='model gap: at equal cable tension the planar wedge + '
+                   'friction model gives the UNJAMMED pinch the larger holding force (more grip '
+                   'force left after bending the soft finger to contact); the paper measured '
+                   '>= 8x more with vacuum. See docs/sim.md, "Known gaps".')
+def test_a_pinch_without_vacuum_holds_several_times_less_than_with_vacuum() -> None:
+    jammed = jammed_rig(('finger_left', 'finger_right'))
+    free = Rig(description(), rate_hz=200.0)
+    for rig in (jammed, free):
+        pull_to_tension(rig, 15.0)
+    assert free.snapshot().grasp.holding_force_n * 4.0 <= jammed.snapshot().grasp.holding_force_n
