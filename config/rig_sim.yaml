@@ -147,13 +147,16 @@ behaviour:                            # goal defaults (a 0 in a goal field takes
   lock_settle_time_s: 1.0             # shape lock: wait after pressurizing before jamming, s
   lock_tolerance_pa: 1500.0           # shape lock: pressure tolerance, Pa
   lock_timeout_s: 10.0                # shape lock: timeout of each phase, s
-  pinch_target_tension_n: 15.0        # pinch: stop tensioning at this cable tension, N
-  wrap_target_tension_n: 8.0          # wrap: stop tensioning at this cable tension, N
+  pinch_target_tension_n: 30.0        # pinch: stop tensioning at this cable tension, N
+  wrap_target_tension_n: 20.0         # wrap: stop tensioning at this cable tension, N
   grasp_max_travel_m: 0.035           # grasp: never pull more cable than this from home, m
   grasp_speed_m_s: 0.005              # grasp: cable speed while tensioning, m/s
   grasp_timeout_s: 20.0               # grasp: timeout of the whole goal, s
   tension_tolerance_n: 0.5            # target tension reached within this, N
-  contact_torque_rise_nm: 0.003       # contact: motor torque rise over the start value, N m
+  # Contact from a torque rise is ambiguous for jammed fingers, whose own bending takes ~10 N
+  # of cable tension before they reach an object; above the grasp targets, grasps end on their
+  # target tension or on a travel stall instead.
+  contact_torque_rise_nm: 0.03        # contact: motor torque rise over the start value, N m
   contact_stall_travel_m: 0.0002      # contact: travel stalled = moved less than this ...
   contact_stall_time_s: 0.3           # ... within this long, s
   hold_band_pa: 10000.0               # a held line leaving target +/- this band is a fault, Pa
@@ -170,7 +173,7 @@ safety:                               # hard limits, checked before any command 
   max_cable_speed_m_s: 0.02           # largest cable speed ever commanded, m/s
 
 watchdog:                             # when silence or a violation becomes a fault
-  observation_timeout_s: 0.5          # no fresh reading from a driver for this long = silent, s
+  observation_timeout_s: 1.5          # no fresh reading from a driver for this long = silent, s
   heartbeat_timeout_s: 0.5            # ODrive heartbeat timeout, s
   fault_debounce_s: 0.2               # a limit violation must persist this long to fault, s
   reconnect_backoff_max_s: 5.0        # longest wait between reconnection attempts, s

@@ -22,4 +22,6 @@ if [ -z "${ROS_DOMAIN_ID:-}" ]; then
   export ROS_DOMAIN_ID=$(( ($$ % 100) + 1 ))
 fi
 export JAMMING_WS="$_jam_root"
+# `jamming` and `jamming-design` on PATH (they run the installed ROS executables).
+case ":$PATH:" in *":$_jam_root/scripts/bin:"*) ;; *) export PATH="$_jam_root/scripts/bin:$PATH" ;; esac
 unset _jam_root

@@ -104,6 +104,10 @@ def node_parameters(desc: RigDescription, rig_description_path: str) -> dict[str
         'heartbeat_timeout_s': float(desc.watchdog.heartbeat_timeout_s),
         'tension_tolerance_n': float(desc.behaviour.tension_tolerance_n),
         'contact_stall_time_s': float(desc.behaviour.contact_stall_time_s),
+        # The drive's own contact flag uses the same torque-rise threshold as the behaviours.
+        'contact_tension_rise_n': round(min(
+            desc.behaviour.contact_torque_rise_nm * f.torque_to_tension_n_per_nm
+            for f in desc.fingers.values()), 6),
         'finger_names': list(desc.fingers), 'fingers': fingers})
     nodes[TURNBUCKLE_NODE] = {'ros__parameters': turnbuckles}
     nodes[MODE_MANAGER_NODE] = {'ros__parameters': {

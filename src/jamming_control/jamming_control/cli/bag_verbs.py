@@ -7,7 +7,7 @@ Wire them into the top-level parser::
     add_record_parser(subparsers)
     add_replay_parser(subparsers)
     args = parser.parse_args(argv)
-    return args.func(args)
+    return args.handler(args)   # (``args.func`` works too)
 
 Every handler takes the parsed namespace and returns an exit code: 0 success, 1 the operation
 failed (the reason is printed on stderr), 2 bad usage (argparse). Human-readable output by
@@ -38,6 +38,11 @@ def _parser(subparsers: Any, name: str, help_text: str, epilog: str) -> argparse
     return parser
 
 
+def _bind(parser: argparse.ArgumentParser, handler: Handler) -> None:
+    # ``func`` for :func:`run`, ``handler`` for the ``jamming`` main (cli/main.py).
+    parser.set_defaults(func=handler, handler=handler)
+
+
 def _fail(verb: str, error: Exception | str, stream: TextIO | None = None) -> int:
     print(f'jamming {verb}: error: {error}', file=stream or sys.stderr)
     return 1
@@ -58,20 +63,20 @@ def add_bag_parser(subparsers: Any) -> argparse.ArgumentParser:
                    'equivalent: ros2 bag info PATH')
     info.add_argument('path', type=Path, help='bag directory or .mcap file')
     info.add_argument('--json', action='store_true', help='print a JSON object')
-    info.set_defaults(func=cmd_bag_info)
+    _bind(info, cmd_bag_info)
     export = _parser(verbs, 'export', 'write one CSV per topic, every field decoded',
                      'equivalent (one topic, YAML): ros2 bag play PATH & ros2 topic echo TOPIC')
     export.add_argument('path', type=Path, help='bag directory or .mcap file')
     export.add_argument('--out', type=Path, required=True, help='folder for the CSV files')
     export.add_argument('--topics', nargs='+', help='only these topics (default: all)')
     export.add_argument('--json', action='store_true', help='print {topic: file} as JSON')
-    export.set_defaults(func=cmd_bag_export)
+    _bind(export, cmd_bag_export)
     plot = _parser(verbs, 'plot', 'draw pressures, tensions, valve states and modes to a PNG',
                    'equivalent: none in ros2 bag (rqt_plot on a replay comes closest)')
     plot.add_argument('path', type=Path, help='bag directory or .mcap file')
     plot.add_argument('--out', type=Path, required=True, help='PNG file to write')
     plot.add_argument('--title', help='figure title (default: bag name and duration)')
-    plot.set_defaults(func=cmd_bag_plot)
+    _bind(plot, cmd_bag_plot)
     recover = _parser(verbs, 'recover',
                       'rewrite files of an interrupted recording as valid MCAP, regenerate '
                       'metadata.yaml',
@@ -80,7 +85,7 @@ def add_bag_parser(subparsers: Any) -> argparse.ArgumentParser:
     recover.add_argument('--out', type=Path,
                          help='recover a copy here and leave PATH untouched (must not exist)')
     recover.add_argument('--json', action='store_true', help='print the report as JSON')
-    recover.set_defaults(func=cmd_bag_recover)
+    _bind(recover, cmd_bag_recover)
     return bag
 
 
@@ -213,13 +218,13 @@ def add_record_parser(subparsers: Any) -> argparse.ArgumentParser:
     start.add_argument('--compression', default='', choices=['', 'zstd', 'lz4', 'none'],
                        help="chunk compression (default: the recorder's parameter)")
     start.add_argument('--note', default='', help='operator note stored in the bag')
-    start.set_defaults(func=cmd_record_start)
+    _bind(start, cmd_record_start)
     stop = _parser(verbs, 'stop', 'finish the bag',
                    'equivalent: ros2 service call /recorder/stop std_srvs/srv/Trigger')
-    stop.set_defaults(func=cmd_record_stop)
+    _bind(stop, cmd_record_stop)
     split = _parser(verbs, 'split', 'continue the bag in a new file',
                     'equivalent: ros2 service call /recorder/split std_srvs/srv/Trigger')
-    split.set_defaults(func=cmd_record_split)
+    _bind(split, cmd_record_split)
     for parser in (start, stop, split):
         parser.add_argument('--node', default=DEFAULT_RECORDER,
                             help=f'recorder node name (default {DEFAULT_RECORDER})')
@@ -344,7 +349,7 @@ def add_replay_parser(subparsers: Any) -> argparse.ArgumentParser:
                         'std_srvs/srv/Trigger)')
     replay.add_argument('--delay', type=float, default=0.0,
                         help='seconds to wait before playing (discovery)')
-    replay.set_defaults(func=cmd_replay)
+    _bind(replay, cmd_replay)
     return replay
 
 

@@ -47,15 +47,22 @@ class Printer:
     def __init__(self, as_json: bool) -> None:
         self.as_json = as_json
         self._progress = False
+        self._phase = ''
+        self._tty = sys.stderr.isatty()
 
     def progress(self, feedback: Any) -> None:
+        """One live line on a terminal; elsewhere (logs, pipes) one line per phase."""
         if self.as_json:
             return
         measured = _snapshot_line(feedback.measured)
         text = f'[{feedback.phase}] {feedback.elapsed_s:5.1f} s  {measured}'
-        sys.stderr.write('\r' + text[:160].ljust(160))
+        if self._tty:
+            sys.stderr.write('\r' + text[:160].ljust(160))
+            self._progress = True
+        elif feedback.phase != self._phase:
+            sys.stderr.write(text + '\n')
+        self._phase = feedback.phase
         sys.stderr.flush()
-        self._progress = True
 
     def done(self, payload: dict[str, Any], text: str) -> None:
         if self._progress:
@@ -402,7 +409,9 @@ def build_parser() -> argparse.ArgumentParser:
     design.add_argument('rest', nargs=argparse.REMAINDER)
     design.set_defaults(handler=cmd_design, json=False)
 
-    from jamming_control.cli import bag_verbs
+    from jamming_control.cli import bag_verbs, demo
+
+    demo.add_demo_parser(sub)
 
     bag_verbs.add_bag_parser(sub)
     bag_verbs.add_record_parser(sub)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import tempfile
 import time
@@ -95,6 +96,14 @@ class BringUp:
                                    f'{process.tail()}')
 
     def stop(self) -> None:
+        """Stop every node in reverse start order; a second Ctrl-C does not interrupt this."""
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            self._stop_all()
+        finally:
+            signal.signal(signal.SIGINT, previous)
+
+    def _stop_all(self) -> None:
         for process in reversed(self.started):
             if process.alive():
                 code = process.stop()
@@ -156,19 +165,43 @@ def _wait_for_mode(ros: Any, bring: BringUp, timeout: float) -> str:
     return mode
 
 
-def bring_up(args: argparse.Namespace) -> int:
-    """Entry point of ``jamming up``: bring the stack up, wait, stop it; return the exit code."""
-    from jamming_control.cli.ros_client import RosClient
+class Session:
+    """A brought-up stack as a context manager: ``with Session(args) as s: ...``.
 
-    log_dir = Path(args.log_dir) / time.strftime('%Y%m%d-%H%M%S')
-    log_dir.mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(prefix='jamming_up_', dir=log_dir))
-    description, rig_path, params = prepare(args, work)
-    print(f"bringing up rig '{description.name}' from {rig_path} (logs in {log_dir})",
-          flush=True)
-    bring = BringUp(log_dir)
-    t0 = time.monotonic()
-    try:
+    Entering starts and activates every node (raising BringUpError, ConfigError or
+    RigConfigError with the failing node's name and log); leaving stops them all.
+    """
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.args = args
+        self.log_dir = Path(args.log_dir) / time.strftime('%Y%m%d-%H%M%S')
+        self.bring = BringUp(self.log_dir)
+        self.description: RigDescription | None = None
+        self.mode = ''
+        self.seconds = 0.0
+
+    def __enter__(self) -> Session:
+        try:
+            self._start()
+        except BaseException:
+            self.bring.stop()
+            raise
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.bring.stop()
+
+    def _start(self) -> None:
+        from jamming_control.cli.ros_client import RosClient
+
+        args, bring = self.args, self.bring
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        work = Path(tempfile.mkdtemp(prefix='jamming_up_', dir=self.log_dir))
+        description, rig_path, params = prepare(args, work)
+        self.description = description
+        print(f"bringing up rig '{description.name}' from {rig_path} (logs in "
+              f'{self.log_dir})', flush=True)
+        t0 = time.monotonic()
         if args.sim:
             sim = bring.start('jamming_sim', 'sim_rig', SIM_NODE, params)
             ports = [r.port for r in description.regulators.values()]
@@ -189,20 +222,31 @@ def bring_up(args: argparse.Namespace) -> int:
                 bring.start('jamming_control', 'recorder', 'recorder', params,
                             ['-p', 'autostart:=true', '-p', 'all_topics:=true',
                              '-p', f'output_root:={os.path.abspath(args.bag_dir)}',
-                             '-p', f'rig_description:={os.path.abspath(rig_path)}'])
-            mode = _wait_for_mode(ros, bring, 30.0)
-        print(f'up in {time.monotonic() - t0:.1f} s: {len(bring.started)} nodes, mode {mode}. '
-              'Ctrl-C stops everything.', flush=True)
-        deadline = time.monotonic() + args.exit_after if args.exit_after > 0 else None
-        while deadline is None or time.monotonic() < deadline:
-            bring.check_alive()
-            time.sleep(0.2)
+                             '-p', f'rig_description:={os.path.abspath(rig_path)}',
+                             '-p', f'parameter_files:=[{params}]'])
+            self.mode = _wait_for_mode(ros, bring, 30.0)
+        self.seconds = time.monotonic() - t0
+        print(f'up in {self.seconds:.1f} s: {len(bring.started)} nodes, mode {self.mode}.',
+              flush=True)
+
+
+def bring_up(args: argparse.Namespace) -> int:
+    """Entry point of ``jamming up``: bring the stack up, wait, stop it; return the exit code."""
+    def terminate(_signum: int, _frame: Any) -> None:
+        raise KeyboardInterrupt  # SIGTERM stops the bring-up as cleanly as Ctrl-C
+
+    signal.signal(signal.SIGTERM, terminate)
+    try:
+        with Session(args) as session:
+            print('Ctrl-C stops everything.', flush=True)
+            deadline = time.monotonic() + args.exit_after if args.exit_after > 0 else None
+            while deadline is None or time.monotonic() < deadline:
+                session.bring.check_alive()
+                time.sleep(0.2)
         return EXIT_OK
     except KeyboardInterrupt:
-        print('\nstopping (Ctrl-C)', flush=True)
+        print('\nstopped (Ctrl-C)', flush=True)
         return EXIT_OK
     except (BringUpError, ConfigError, RigConfigError) as error:
         print(f'bring-up failed: {error}', file=sys.stderr, flush=True)
         return EXIT_FAILED
-    finally:
-        bring.stop()

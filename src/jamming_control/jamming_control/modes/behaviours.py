@@ -845,6 +845,7 @@ class _CableWatch:
         self.done = False
         self.contact = False
         self.cause = ''
+        self.moved = False
 
     def update(
         self,
@@ -863,7 +864,10 @@ class _CableWatch:
         if finger.travel_m - self.progress_travel_m >= stall_travel_m:
             self.progress_t_s = t_s
             self.progress_travel_m = finger.travel_m
-        elif t_s - self.progress_t_s >= stall_time_s:
+            self.moved = True
+        elif t_s - self.progress_t_s >= stall_time_s * (1.0 if self.moved else 3.0):
+            # Before the cable first moves the drive may still be arming (a heartbeat or
+            # two): only a longer standstill then counts as a stall.
             return f'cable stalled at {finger.travel_m * 1000.0:.1f} mm'
         return None
 
@@ -968,7 +972,8 @@ class _GraspBehaviour(Behaviour):
             parts.append(f'{name}: {self._watch[name].cause} ({tension:.1f} N)')
         message = f'{self.name} grasp holds; ' + '; '.join(parts)
         if not contact:
-            message += '; no contact detected on every finger: check that the object is there'
+            message += ('; the drives did not confirm contact on every finger (the grasp ended on '
+                        'its target tension): check that the object is there')
         return Outcome(True, message, Mode.GRASP_HOLD, contact=contact, values=self._values(),
                        holds=MappingProxyType(dict(holds)))
 

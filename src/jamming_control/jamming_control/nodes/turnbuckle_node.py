@@ -31,7 +31,7 @@ from typing import Any
 
 import can
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
@@ -40,10 +40,15 @@ from jamming_control.devices import odrive_driver as odrive
 from jamming_control.devices.cable_motion import ContactDetector, ContactSettings, TravelRamp
 from jamming_control.devices.odrive_codec import ControlMode
 from jamming_control.devices.transport import Backoff, ConnectionState, Reconnector
-from jamming_control.errors import ConfigError, JammingControlError, LimitError
+from jamming_control.errors import ConfigError, JammingControlError, LimitError, StateError
 from jamming_control.nodes.driver_base import DriverNode, LinkReport, connection_code, run_node
 from jamming_interfaces.action import MoveCable
 from jamming_interfaces.msg import CableState, CableTarget, Connection
+
+
+#: Samples in a row at the target tension before a tensioning ramp stops (rejects the motor's
+#: acceleration torque, which the torque-based tension estimate also contains).
+TENSION_STOP_SAMPLES = 3
 
 
 @dataclass
@@ -54,6 +59,8 @@ class FingerMotion:
     home_m: float
     max_speed_m_s: float
     mode: str = 'idle'                 # 'idle', 'travel' or 'tension'
+    tension_stop_n: float = math.inf   # travel ramp stops once the tension reaches this
+    tension_ticks: int = 0             # consecutive samples at or above tension_stop_n
     ramp: TravelRamp = field(default_factory=TravelRamp)
     contact: ContactDetector | None = None
     stop_on_contact: bool = False
@@ -104,11 +111,16 @@ class TurnbuckleNode(DriverNode):
         self.bus: can.BusABC | None = None
         self.driver: odrive.ODriveTurnbuckles | None = None
         self.reconnector = Reconnector(Backoff(0.2, 5.0))
+        self.reconnects = 0
+        self.estopped = False
         self.lock = threading.Lock()
         self._last_poll = time.monotonic()
         self.joint_pub = self.create_lifecycle_publisher(JointState, '~/joint_states', 10)
         self.cable_pub = self.create_lifecycle_publisher(CableState, '~/cable_states', 10)
-        self.create_subscription(CableTarget, '~/cable_target', self._on_target, 10)
+        # Its own callback group: arming an axis waits for a heartbeat (up to
+        # confirm_timeout_s), which must not stall the polling timer and the published states.
+        self.create_subscription(CableTarget, '~/cable_target', self._on_target, 10,
+                                 callback_group=MutuallyExclusiveCallbackGroup())
         self.create_service(Trigger, '~/estop', self._on_estop)
         self.create_service(Trigger, '~/clear_errors', self._on_clear_errors)
         self.action_server = ActionServer(
@@ -134,13 +146,20 @@ class TurnbuckleNode(DriverNode):
         speed = p.floating(key + 'max_speed_m_s', 0.01, 'cable speed limit, m/s', 1e-5, 1.0)
         vel_limit = p.floating(key + 'vel_limit_rev_s', 10.0, 'ODrive velocity limit, rev/s',
                                0.01, 200.0)
-        current_limit = p.floating(key + 'current_limit_a', 10.0, 'ODrive current limit, A',
-                                   0.1, 120.0)
+        kt = p.floating(key + 'torque_constant_nm_per_a', 0.05,
+                        'motor torque constant, N m/A', 1e-4, 10.0)
+        current_limit = p.floating(
+            key + 'current_limit_a', 0.0,
+            'ODrive current limit, A (0: 1.5 x the current of max_tension_n)', 0.0, 120.0)
         if node_id < 0:
             raise ConfigError(f"parameter '{key}node_id' must be set for finger '{name}'")
         if not travel_min <= home <= travel_max:
             raise ConfigError(f"parameter '{key}home_travel_m' ({home} m) is outside "
                               f'[{travel_min}, {travel_max}] m')
+        if current_limit <= 0.0:
+            # The drive itself then cannot pull much beyond the cable's tension limit.
+            torque_at_max = max_tension * lead / (2.0 * math.pi * efficiency * gear)
+            current_limit = max(0.1, 1.5 * torque_at_max / kt)
         drive_speed = vel_limit / gear * lead
         if speed > drive_speed:
             raise ConfigError(f"parameter '{key}max_speed_m_s' ({speed} m/s) is faster than the "
@@ -206,19 +225,29 @@ class TurnbuckleNode(DriverNode):
             motion.mode = 'idle'
             motion.ramp.stop_at(snap.travel_m)
             return
-        if motion.stop_on_contact and motion.contact is not None and motion.contact.update(
-                now, snap.tension_n or 0.0, snap.travel_m, motion.ramp.setpoint_m):
+        contact = motion.contact is not None and motion.contact.update(
+            now, snap.tension_n or 0.0, snap.travel_m, motion.ramp.setpoint_m)
+        above = (snap.tension_n or 0.0) >= motion.tension_stop_n
+        motion.tension_ticks = motion.tension_ticks + 1 if above else 0
+        velocity_ff = 0.0
+        if motion.ramp.active and motion.tension_ticks >= TENSION_STOP_SAMPLES:
+            motion.ramp.stop_at(snap.travel_m)  # tension target reached: hold this travel
+        elif motion.stop_on_contact and contact:
             motion.ramp.stop_at(snap.travel_m)
         elif motion.ramp.active:
+            before = motion.ramp.setpoint_m
             motion.ramp.step(dt)
+            if motion.ramp.active and dt > 0.0:
+                velocity_ff = (motion.ramp.setpoint_m - before) / dt
         else:
             return
-        self._send_travel(name, motion.ramp.setpoint_m)
+        self._send_travel(name, motion.ramp.setpoint_m, velocity_ff)
 
-    def _send_travel(self, name: str, travel_m: float) -> None:
+    def _send_travel(self, name: str, travel_m: float, velocity_ff_m_s: float = 0.0) -> None:
+        """Send a travel setpoint with the ramp's speed as velocity feed-forward (no lag)."""
         assert self.driver is not None
         try:
-            self.driver.set_travel(name, travel_m)
+            self.driver.set_travel(name, travel_m, velocity_ff_m_s)
         except JammingControlError as error:
             self.get_logger().warning(f'{name}: travel command failed: {error}')
 
@@ -239,6 +268,7 @@ class TurnbuckleNode(DriverNode):
                 old.shutdown()
         self.driver.replace_bus(bus)
         self.reconnector.succeeded()
+        self.reconnects += 1
         self.get_logger().info('CAN bus reopened; axes stay disarmed until the next command')
 
     def device_safe_state(self, reason: str) -> str:
@@ -269,7 +299,7 @@ class TurnbuckleNode(DriverNode):
                   'malformed_frames': str(counters.malformed_frames)}
         report = LinkReport(connection_code(self.driver.connection_state),
                             self.driver.last_error, rx_errors=counters.malformed_frames,
-                            reconnects=self.reconnector.attempts, values=values)
+                            reconnects=self.reconnects, values=values)
         if self.driver.connection_state is not ConnectionState.CONNECTED:
             report.detail = report.detail or self.driver.connection_state.value
             return report
@@ -288,9 +318,13 @@ class TurnbuckleNode(DriverNode):
 
     # ---------------------------------------------------------------- commands
     def start_travel(self, name: str, goal_m: float, speed_m_s: float,
-                     stop_on_contact: bool) -> None:
-        """Arm (if needed) and start a ramped travel move. :raises JammingControlError."""
+                     stop_on_contact: bool, tension_stop_n: float = math.inf) -> None:
+        """Arm (if needed) and start a ramped travel move; it stops early at ``tension_stop_n``.
+
+        :raises JammingControlError: limits, e-stop latched, axis not ready.
+        """
         motion = self._finger(name)
+        self._require_not_estopped()
         low, high = motion.cfg.travel_limits_m
         if not math.isfinite(goal_m) or not low <= goal_m <= high:
             raise LimitError(f"finger '{name}': travel {goal_m} m outside the limits "
@@ -305,12 +339,15 @@ class TurnbuckleNode(DriverNode):
             motion.ramp.start(start, goal_m, speed)
             motion.mode = 'travel'
             motion.stop_on_contact = stop_on_contact
+            motion.tension_stop_n = tension_stop_n
+            motion.tension_ticks = 0
             motion.contact = ContactDetector(self.contact)
             motion.contact.reset(snap.tension_n or 0.0)
 
     def start_tension(self, name: str, tension_n: float) -> None:
         """Arm in torque control and command a tension. :raises JammingControlError."""
         motion = self._finger(name)
+        self._require_not_estopped()
         low, high = motion.cfg.tension_limits_n
         if not math.isfinite(tension_n) or not low <= tension_n <= high:
             raise LimitError(f"finger '{name}': tension {tension_n} N outside the limits "
@@ -343,6 +380,16 @@ class TurnbuckleNode(DriverNode):
                 except JammingControlError as error:
                     self.get_logger().warning(f'{name}: hold failed: {error}')
 
+    def _check_tension(self, name: str, tension_n: float) -> None:
+        low, high = self._finger(name).cfg.tension_limits_n
+        if not math.isfinite(tension_n) or not low <= tension_n <= high:
+            raise LimitError(f"finger '{name}': tension {tension_n} N outside the limits "
+                             f'[{low}, {high}] N; nothing sent')
+
+    def _require_not_estopped(self) -> None:
+        if self.estopped:
+            raise StateError('e-stop is latched: call ~/clear_errors before moving again')
+
     def idle(self, name: str) -> None:
         """Disarm a finger's axis (IDLE, no torque). :raises JammingControlError."""
         motion = self._finger(name)
@@ -371,6 +418,14 @@ class TurnbuckleNode(DriverNode):
             if msg.mode == CableTarget.MODE_TRAVEL:
                 self.start_travel(msg.finger, msg.target_travel_m, msg.max_speed_m_s, False)
                 return f'{msg.finger}: travel {msg.target_travel_m} m'
+            if msg.mode == CableTarget.MODE_TENSION and msg.max_speed_m_s > 0.0:
+                # Position-controlled tensioning: pull cable at max_speed_m_s towards
+                # target_travel_m (a cap) and hold the travel where the tension is reached.
+                self._check_tension(msg.finger, msg.target_tension_n)
+                self.start_travel(msg.finger, msg.target_travel_m, msg.max_speed_m_s, False,
+                                  tension_stop_n=msg.target_tension_n)
+                return (f'{msg.finger}: tension {msg.target_tension_n} N by travel, cap '
+                        f'{msg.target_travel_m} m')
             if msg.mode == CableTarget.MODE_TENSION:
                 self.start_tension(msg.finger, msg.target_tension_n)
                 return f'{msg.finger}: tension {msg.target_tension_n} N'
@@ -394,6 +449,7 @@ class TurnbuckleNode(DriverNode):
                 for motion in self.fingers.values():
                     motion.mode = 'idle'
                     motion.ramp.active = False
+            self.estopped = True  # latched until ~/clear_errors: no command re-arms an axis
             self.driver.estop()
             response.success, response.message = True, 'Estop sent to every axis'
             self.get_logger().error('ESTOP requested')
@@ -406,7 +462,8 @@ class TurnbuckleNode(DriverNode):
             assert self.driver is not None
             for name in self.fingers:
                 self.driver.clear_errors(name)
-            return 'Clear_Errors sent to every axis'
+            self.estopped = False
+            return 'Clear_Errors sent to every axis; e-stop latch released'
 
         response.success, response.message = self.guarded(apply)
         return response
@@ -508,10 +565,9 @@ class TurnbuckleNode(DriverNode):
                 axis_state=snap.axis_state, axis_error=snap.axis_error,
                 errors=snap.error_names.split('|') if snap.axis_error else [],
                 contact=bool(motion.contact is not None and motion.contact.reason),
-                connection=Connection(device=f'{self.device_name}/{name}',
-                                      state=report.state if snap.alive
-                                      else Connection.STATE_SILENT,
-                                      detail=report.detail, since=header.stamp)))
+                connection=self.connection_message(report) if snap.alive else Connection(
+                    device=f'{self.device_name}/{name}', state=Connection.STATE_SILENT,
+                    detail=f'no heartbeat from node {snap.node_id}', since=header.stamp)))
         if joints.name:
             self.joint_pub.publish(joints)
 

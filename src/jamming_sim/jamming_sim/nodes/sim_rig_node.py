@@ -10,9 +10,10 @@ sim time, for ``use_sim_time`` nodes), ``seed`` (-1 = ``sim.seed``), ``run_dir``
 description's), ``publish_rate_hz`` (20, in sim time).
 
 Interfaces: ``sim/ground_truth`` (``SimGroundTruth``), ``sim/fingers`` (``FingerShape``, one
-message per finger per cycle), ``/clock`` (optional), service ``sim/inject_fault``
-(``InjectFault``, see :mod:`jamming_sim.rig.faults`). Device paths are logged and printed on
-stdout (``device <name> <path>``). Symlinks are removed on exit.
+message per finger per cycle), ``/clock`` (optional), services ``sim/inject_fault``
+(``InjectFault``, see :mod:`jamming_sim.rig.faults`) and ``sim/set_object``
+(``SetSimObject``). Device paths are logged and printed on stdout (``device <name> <path>``).
+Symlinks are removed on exit.
 
 Example: ``ros2 run jamming_sim sim_rig --ros-args -p rig_description:=config/rig_sim.yaml``
 """
@@ -31,7 +32,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from jamming_interfaces.msg import FingerShape, SimGroundTruth
-from jamming_interfaces.srv import InjectFault
+from jamming_interfaces.srv import InjectFault, SetSimObject
 from jamming_sim.errors import JammingSimError
 from jamming_sim.rig.devices import DeviceBridge
 from jamming_sim.rig.faults import FaultInjector
@@ -71,6 +72,7 @@ class SimRigNode(Node):
         self.finger_pub = self.create_publisher(FingerShape, 'sim/fingers', 10)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10) if self.publish_clock else None
         self.create_service(InjectFault, 'sim/inject_fault', self._on_fault)
+        self.create_service(SetSimObject, 'sim/set_object', self._on_set_object)
         self.devices.start()
         for name, dev_path in self.devices.paths().items():
             self.get_logger().info(f'device {name} at {dev_path}')
@@ -165,6 +167,20 @@ class SimRigNode(Node):
                                                      request.value)
             response.accepted = True
             self.get_logger().warning(f'fault injected: {response.message}')
+        except JammingSimError as error:
+            response.accepted = False
+            response.message = str(error)
+        return response
+
+    def _on_set_object(self, request: SetSimObject.Request,
+                       response: SetSimObject.Response) -> SetSimObject.Response:
+        try:
+            with self.rig.lock:
+                response.message = self.rig.set_object(
+                    request.shape, float(request.diameter_m),
+                    tuple(float(v) for v in request.position_m), float(request.mass_kg))
+            response.accepted = True
+            self.get_logger().info(f'object: {response.message}')
         except JammingSimError as error:
             response.accepted = False
             response.message = str(error)

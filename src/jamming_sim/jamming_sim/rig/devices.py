@@ -109,7 +109,14 @@ class DeviceBridge:
         if d.can.interface != 'slcan':
             raise EmulatorError(f'can.interface is {d.can.interface!r}: the simulated rig '
                                 'serves its ODrive axes behind an SLCAN adapter; use slcan')
-        self._axes = {f.name: AxisSim(node_id=f.spec.node_id) for f in self.rig.fingers}
+        # ESTIMATES for a small BLDC turnbuckle motor (2208-class gimbal motor): rotor inertia
+        # 5e-6 kg m^2, viscous friction 1e-4 N m/(rev/s), and a velocity gain tuned to it
+        # (velocity-loop bandwidth vel_gain / (2 pi J) = 95 rad/s, stable at the emulator's
+        # 1 ms step). The drive's torque estimate while moving at grasp speed is then the
+        # cable's torque within about 1 N of tension.
+        self._axes = {f.name: AxisSim(node_id=f.spec.node_id, inertia_kg_m2=5.0e-6,
+                                      damping_nm_per_rev_s=1.0e-4, vel_gain=3.0e-3)
+                      for f in self.rig.fingers}
         self.odrive = ODriveEmulator(list(self._axes.values()))
         for f in self.rig.fingers:
             self.axis_faults[f.name] = AxisFaults()
