@@ -264,6 +264,17 @@ class Scheduler:
         with self._lock:
             return dict(self._skipped)
 
+    def position_ns(self) -> int | None:
+        """The bag time (log time, UNIX ns) the clock corresponds to now.
+
+        ``None`` before the first message was read; frozen while paused. Thread-safe. The
+        player publishes it on ``/clock``.
+        """
+        with self._lock:
+            if self._bag_start is None:
+                return None
+            return self._position(self._clock.now_ns())
+
     def denied_topics(self, topic_types: Mapping[str, str]) -> dict[str, str]:
         """Which of ``topic_types`` (topic -> type) the safety filter keeps off, and why."""
         result = {}

@@ -214,14 +214,18 @@ class DriverNode(LifecycleNode):
         self.finish('error')
         return TransitionCallbackReturn.SUCCESS
 
-    def finish(self, reason: str) -> None:
-        """Safe state and close, for shutdown, error and process exit; idempotent."""
+    def finish(self, reason: str, publish: bool = True) -> None:
+        """Safe state and close, for shutdown, error and process exit; idempotent.
+
+        ``publish=False`` (process exit) publishes nothing while doing so.
+        """
         self._stop_polling()
-        if not self.context.ok():
-            # Process exit after SIGINT/SIGTERM: rclpy's signal handler has shut the context
-            # down, so publishing a reading from device_safe_state() would raise RCLError
-            # ("publisher's context is invalid") half-way through the safe state, skip the
-            # close and end the process with a traceback. Nobody can receive it anyway.
+        if not publish or not self.context.ok():
+            # Process exit after SIGINT/SIGTERM: rclpy's signal handler shuts the context down
+            # (from its own thread, so possibly only now), and publishing a reading from
+            # device_safe_state() would raise RCLError ("publisher's context is invalid")
+            # half-way through the safe state, skip the close and end the process with a
+            # traceback. Nobody can receive it at exit anyway.
             for publisher in self._lifecycle_publishers:
                 publisher.on_deactivate(None)
         if self._configured:
@@ -393,9 +397,14 @@ def run_node(factory: Callable[[], DriverNode | Any], args: list[str] | None = N
     except (InvalidParameterValueException, ParameterException, JammingControlError) as error:
         rclpy.logging.get_logger('jamming').fatal(f'refusing to start: {error}')
         code = 2
+    except _rclpy.RCLError:
+        # A callback was publishing when SIGINT/SIGTERM shut the context down: that is the
+        # requested exit, not a failure. With the context still up it is a real error.
+        if node is None or node.context.ok():
+            raise
     finally:
         if isinstance(node, DriverNode):
-            node.finish('process exit')
+            node.finish('process exit', publish=False)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -15,8 +15,9 @@ Parameters: ``bag`` (directory or ``.mcap`` file), ``rate`` (> 0; may be changed
 with ``ros2 param set /player rate 2.0``), ``start_offset_s``, ``duration_s`` (0 = to the end),
 ``loop``, ``topics`` (only these recorded topics), ``remap`` (``'/from:=/to'`` entries),
 ``allow``, ``publish_clock`` (``/clock`` from the recorded times every ``clock_period_s`` and
-before each message, so nodes under ``use_sim_time`` follow), ``start_paused``, ``delay_s``
-(wait before the first message, for discovery), ``exit_when_done``.
+before each message, so nodes under ``use_sim_time`` follow; held while paused),
+``start_paused``, ``delay_s`` (wait before the first message, for discovery),
+``exit_when_done``.
 
 Services: ``~/pause``, ``~/resume``, ``~/step`` (publish the next message at once while paused),
 all ``std_srvs/Trigger``.
@@ -236,14 +237,14 @@ class PlayerNode(Node):
                     self._wake.clear()
         except BagError as error:
             self.exit_code = 1
-            self._log().error(f'playback stopped: {error}')
+            self._safe_logger().error(f'playback stopped: {error}')
         self._done()
 
     def _done(self) -> None:
         if self._stop.is_set():
             return
         skipped = self.scheduler.skipped_topics
-        self._log().info(
+        self._safe_logger().info(
             f'done: published {self.scheduler.published} messages'
             + (f'; not replayed (safety): {", ".join(sorted(skipped))}' if skipped else ''))
         for publisher in self._outputs.values():
@@ -253,7 +254,7 @@ class PlayerNode(Node):
         if self.exit_when_done:
             self.context.try_shutdown()
 
-    def _log(self) -> Any:
+    def _safe_logger(self) -> Any:
         if self.context.ok():
             return self.get_logger()
         return rclpy.logging.get_logger(f'{self.get_name()}.exit')

@@ -63,6 +63,7 @@ from typing import Any
 
 import rclpy.logging
 from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
@@ -77,6 +78,8 @@ from jamming_interfaces.srv import StartRecording
 
 COMPRESSIONS = ('zstd', 'lz4', 'none')
 UNKNOWN_VERSION = 'unknown'
+#: Messages a subscription callback takes from its queue per wake-up (fairness bound).
+DRAIN_LIMIT = 256
 _HASH = re.compile(r'^[0-9a-f]{40}$')
 
 
@@ -411,12 +414,16 @@ class RecorderNode(Node):
                                f'{len(infos)} publisher(s))')
 
     def _create_raw_subscription(self, session: _Session, topic: _Topic, msg_type: Any) -> Any:
+        """Subscribe raw; each wake-up writes the message and drains what else is queued.
+
+        Draining (up to DRAIN_LIMIT messages, with the same ``take_message`` call the rclpy
+        executor makes) saves the executor's wait-set round trip per message, which dominates
+        the cost of small messages.
+        """
         writer = session.writer
         name = topic.name
 
-        def on_message(data: bytes, info: dict[str, Any]) -> None:
-            if self._session is not session:
-                return
+        def record(data: bytes, info: dict[str, Any]) -> bool:
             received = info.get('received_timestamp') or time.time_ns()
             sequence = info.get('publication_sequence_number')
             if sequence and topic.publishers == 1:
@@ -429,9 +436,25 @@ class RecorderNode(Node):
             except BagWriteError as error:
                 topic.failed += 1
                 self._fail(str(error))
-                return
+                return False
             topic.messages += 1
             session.written_since_flush += 1
+            return True
+
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
+            if self._session is not session or not record(data, info):
+                return
+            for _ in range(DRAIN_LIMIT):
+                subscription = topic.subscription
+                if subscription is None or self._session is not session:
+                    return
+                try:
+                    with subscription.handle:
+                        taken = subscription.handle.take_message(msg_type, True)
+                except InvalidHandle:
+                    return
+                if taken is None or not record(*taken):
+                    return
 
         def on_lost(event: Any) -> None:
             topic.lost += int(event.total_count_change)
@@ -505,14 +528,14 @@ class RecorderNode(Node):
                 return False, f'not recording: {self._error}'
             return False, 'not recording'
         session, summary = self._end_session()
-        described = (f'{summary.message_count} messages on {len(session.topics)} topics in '
+        described = (f'{summary.message_count} messages on {len(session.topics)} topic(s) in '
                      f'{len(summary.files)} file(s), {summary.path}')
         if not summary.complete:
             self._error = f'the bag is incomplete: {summary.problem}'
-            self._logger().error(f'stopped: {described}; {self._error}')
+            self._safe_logger().error(f'stopped: {described}; {self._error}')
             self.publish_status()
             return False, f'stopped: {described}; {self._error}'
-        self._logger().info(f'stopped: {described}')
+        self._safe_logger().info(f'stopped: {described}')
         self.publish_status()
         return True, f'stopped: {described}'
 
@@ -580,7 +603,7 @@ class RecorderNode(Node):
         if self.context.ok():
             self._status_pub.publish(String(data=json.dumps(self.status(), sort_keys=True)))
 
-    def _logger(self) -> Any:
+    def _safe_logger(self) -> Any:
         """The node's logger, or once the context is shut down one that skips /rosout."""
         if self.context.ok():
             return self.get_logger()
@@ -590,7 +613,7 @@ class RecorderNode(Node):
         """Finish a running bag cleanly (process exit); idempotent."""
         if self._session is not None:
             ok, message = self.stop()
-            log = self._logger().info if ok else self._logger().error
+            log = self._safe_logger().info if ok else self._safe_logger().error
             log(f'{reason}: {message}')
 
     def destroy_node(self) -> None:

@@ -1,0 +1,239 @@
+"""Recorder throughput against the raw mcap Writer, and player timing, measured in one run.
+
+1. Recorder throughput: the ``recorder`` executable (its own process, raw subscriptions) records
+   messages that this process publishes as fast as rclpy allows (pre-serialized bytes, reliable,
+   keep-last 5000). Its rate is messages recorded / span of their receive times. The limit is
+   mcap's Writer writing the same bytes directly (same compression and chunk size) in-process.
+   Printed: both rates, their ratio (target >= 50 %), the publisher's own rate and the loss.
+   Two sizes: sensor_msgs/FluidPressure (~60 B) and 64 KiB std_msgs/UInt8MultiArray.
+2. Player timing: a bag written by BagWriter (FluidPressure at 50 Hz and 1 kHz) replayed by the
+   ``player`` executable at rate 1.0 into a subscriber here; lateness of each message is its
+   receive time (middleware timestamp) against the recorded log-time schedule, anchored so the
+   earliest message is 0 late. Printed: median and 99th percentile.
+
+Run inside the workspace environment: ``source scripts/env.sh && python bench/bench_recorder.py``
+(``--small N --large N --seconds S`` to change the sizes). Uses localhost-only discovery and a
+ROS_DOMAIN_ID leased for this run (the test harness's lock files), so it never meets other
+sessions' nodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / 'tests'))
+
+import harness  # noqa: E402  (tests/harness.py: domain lease, processes as `ros2 run`)
+
+LEASE = harness.lease_domain(200, 230)
+os.environ['ROS_DOMAIN_ID'] = str(LEASE.domain_id)
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.pop('ROS_LOCALHOST_ONLY', None)
+
+import rclpy  # noqa: E402
+from jamming_control.bag.qos import QosProfile as BagQos  # noqa: E402
+from jamming_control.bag.reader import BagReader  # noqa: E402
+from jamming_control.bag.writer import BagWriter  # noqa: E402
+from mcap.writer import CompressionType  # noqa: E402
+from mcap.writer import Writer as McapWriter  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
+from sensor_msgs.msg import FluidPressure  # noqa: E402
+from std_msgs.msg import UInt8MultiArray  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+CHUNK = 1024 * 1024
+T0 = 1_700_000_000_000_000_000
+
+
+class Probe:
+    def __init__(self) -> None:
+        self.node = Node('bench_recorder_probe')
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+
+    def spin(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=min(0.05, max(deadline - time.monotonic(), 0)))
+
+    def wait(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise SystemExit(f'bench: timed out waiting for {what}')
+            self.spin(0.05)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+# -- 1. recorder throughput ----------------------------------------------------------------------
+def small_payloads() -> tuple[Any, list[bytes]]:
+    out = []
+    for index in range(64):
+        message = FluidPressure(fluid_pressure=101325.0 - index, variance=0.5)
+        message.header.frame_id = 'vacuum_regulator'
+        message.header.stamp.sec = index
+        out.append(serialize_message(message))
+    return FluidPressure, out
+
+
+def large_payloads() -> tuple[Any, list[bytes]]:
+    # 32 different incompressible payloads, so zstd cannot profit from repeats within a chunk.
+    out = [serialize_message(UInt8MultiArray(data=os.urandom(64 * 1024))) for _ in range(32)]
+    return UInt8MultiArray, out
+
+
+def mcap_rate(folder: Path, type_name: str, payloads: list[bytes], count: int) -> float:
+    """Messages/s of mcap's Writer writing the same bytes (zstd, 1 MiB chunks) to a file."""
+    path = folder / 'direct.mcap'
+    start = time.perf_counter()
+    with open(path, 'wb') as stream:
+        writer = McapWriter(stream, chunk_size=CHUNK, compression=CompressionType.ZSTD)
+        writer.start(profile='ros2', library='bench')
+        schema = writer.register_schema(type_name, 'ros2msg', b'')
+        channel = writer.register_channel('/bench', 'cdr', schema)
+        for index in range(count):
+            stamp = T0 + index * 1000
+            writer.add_message(channel, stamp, payloads[index % len(payloads)], stamp, index)
+        writer.finish()
+    elapsed = time.perf_counter() - start
+    path.unlink()
+    return count / elapsed
+
+
+def recorder_rate(probe: Probe, folder: Path, label: str, msg_type: Any, type_name: str,
+                  payloads: list[bytes], count: int) -> dict[str, float]:
+    topic = f'/bench/{label}'
+    bag = folder / label
+    process = harness.start_executable(
+        'jamming_control', 'recorder',
+        ['--ros-args', '-r', '__node:=bench_recorder', '-p', 'autostart:=true',
+         '-p', f'output_root:={folder}', '-p', f'bag_name:={label}',
+         '-p', f"topics:=['{topic}']", '-p', 'discovery_period_s:=0.1',
+         '-p', 'queue_depth:=10000'], folder / 'logs', name=f'recorder-{label}')
+    try:
+        publisher = probe.node.create_publisher(
+            msg_type, topic, QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
+        probe.wait(lambda: publisher.get_subscription_count() >= 1, 30.0,
+                   f'the recorder to subscribe to {topic}')
+        probe.spin(0.5)
+        start = time.perf_counter()
+        for index in range(count):
+            publisher.publish(payloads[index % len(payloads)])
+        publish_rate = count / (time.perf_counter() - start)
+        probe.spin(3.0 if label == 'small' else 5.0)  # let the recorder drain its queue
+        process.signal(2)  # SIGINT: a clean finish
+        process.process.wait(60)
+        probe.node.destroy_publisher(publisher)
+    finally:
+        process.stop()
+    reader = BagReader(bag)
+    reader.open()
+    recorded = reader.message_count
+    times = [message.log_time_ns for message in reader.messages()]
+    span = (times[-1] - times[0]) / 1e9 if len(times) > 1 else float('nan')
+    shutil.rmtree(bag)
+    return {'recorded': recorded, 'rate': (recorded - 1) / span if span else 0.0,
+            'publish_rate': publish_rate, 'lost': count - recorded}
+
+
+# -- 2. player timing ----------------------------------------------------------------------------
+def player_lateness(probe: Probe, folder: Path, rate_hz: float, seconds: float
+                    ) -> tuple[float, float, float, int, int]:
+    count = int(rate_hz * seconds)
+    period = round(1e9 / rate_hz)
+    bag = folder / f'timing_{int(rate_hz)}hz'
+    with BagWriter(bag) as writer:
+        writer.add_topic('/bench/pressure', 'sensor_msgs/msg/FluidPressure', [BagQos()])
+        for index in range(count):
+            message = FluidPressure(fluid_pressure=float(index))
+            writer.write('/bench/pressure', serialize_message(message), T0 + index * period)
+    received: list[tuple[float, int]] = []
+    subscription = probe.node.create_subscription(
+        FluidPressure, '/bench/pressure',
+        lambda msg, info: received.append((msg.fluid_pressure, info['received_timestamp'])),
+        QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE))
+    process = harness.start_executable(
+        'jamming_control', 'player',
+        ['--ros-args', '-r', '__node:=bench_player', '-p', f'bag:={bag}',
+         '-p', 'start_paused:=true'], folder / 'logs', name=f'player-{int(rate_hz)}')
+    try:
+        probe.wait(lambda: probe.node.count_publishers('/bench/pressure') >= 1, 30.0,
+                   'the player')
+        probe.spin(0.5)
+        client = probe.node.create_client(Trigger, '/bench_player/resume')
+        probe.wait(client.service_is_ready, 30.0, 'the player resume service')
+        future = client.call_async(Trigger.Request())
+        probe.wait(lambda: len(received) >= count or not process.alive(), seconds + 30.0,
+                   'the replay')
+        probe.wait(future.done, 5.0, 'the resume reply')
+        probe.node.destroy_client(client)
+    finally:
+        process.stop()
+        probe.node.destroy_subscription(subscription)
+    delays = [recv - int(value) * period for value, recv in received]
+    anchor = min(delays)
+    lateness = sorted((delay - anchor) / 1e6 for delay in delays)
+    p99 = lateness[min(len(lateness) - 1, int(0.99 * len(lateness)))]
+    return statistics.median(lateness), p99, lateness[-1], len(received), count
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n', 1)[0])
+    parser.add_argument('--small', type=int, default=20000, help='FluidPressure messages')
+    parser.add_argument('--large', type=int, default=2000, help='64 KiB messages')
+    parser.add_argument('--seconds', type=float, default=5.0, help='player bag length, s')
+    options = parser.parse_args()
+    rclpy.init()
+    probe = Probe()
+    folder = Path(tempfile.mkdtemp(prefix='bench_recorder_'))
+    try:
+        print(f'ROS_DOMAIN_ID={LEASE.domain_id}, localhost discovery, '
+              f'{os.cpu_count()} CPUs, zstd, {CHUNK // 1024} KiB chunks')
+        print('1. recorder throughput (recorder process vs mcap Writer on the same bytes)')
+        ratios = []
+        for label, factory, type_name, count in (
+                ('small', small_payloads, 'sensor_msgs/msg/FluidPressure', options.small),
+                ('large', large_payloads, 'std_msgs/msg/UInt8MultiArray', options.large)):
+            msg_type, payloads = factory()
+            size = len(payloads[0])
+            limit = mcap_rate(folder, type_name, payloads, count)
+            result = recorder_rate(probe, folder, label, msg_type, type_name, payloads, count)
+            ratio = result['rate'] / limit
+            ratios.append(ratio)
+            print(f'   {label:5} ({size:6d} B): recorder {result["rate"]:9.0f} msg/s '
+                  f'({result["rate"] * size / 1e6:7.1f} MB/s), mcap Writer {limit:9.0f} msg/s '
+                  f'({limit * size / 1e6:7.1f} MB/s), ratio {ratio:6.1%} (target >= 50%); '
+                  f'publisher {result["publish_rate"]:.0f} msg/s, recorded '
+                  f'{result["recorded"]:.0f}/{count} (lost {result["lost"]:.0f})')
+        print('2. player timing at rate 1.0 (lateness against the recorded schedule)')
+        for rate_hz in (50.0, 1000.0):
+            median, p99, worst, got, count = player_lateness(probe, folder, rate_hz,
+                                                             options.seconds)
+            print(f'   {rate_hz:6.0f} Hz: median {median:.3f} ms, p99 {p99:.3f} ms, '
+                  f'max {worst:.3f} ms ({got}/{count} received)')
+    finally:
+        probe.close()
+        rclpy.try_shutdown()
+        shutil.rmtree(folder, ignore_errors=True)
+        LEASE.release()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
