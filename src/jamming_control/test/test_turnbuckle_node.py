@@ -40,7 +40,10 @@ def turnbuckles(bus: tuple[ODriveEmulator, PtyServer], ros_run: Callable[..., An
                  '-p', f'fingers.{name}.gear_ratio:={GEAR}',
                  '-p', f'fingers.{name}.travel_max_m:=0.02',
                  '-p', f'fingers.{name}.vel_limit_rev_s:=50.0',
-                 '-p', f'fingers.{name}.max_speed_m_s:=0.004']
+                 '-p', f'fingers.{name}.max_speed_m_s:=0.004',
+                 # The emulator's default rotor needs more than the current of the 40 N tension
+                 # limit to follow a 4 mm/s ramp.
+                 '-p', f'fingers.{name}.current_limit_a:=10.0']
     process = ros_run('jamming_control', 'turnbuckle_node', *args, name=NODE)
     ros_probe.wait_for_node(NODE, process=process)
     return process

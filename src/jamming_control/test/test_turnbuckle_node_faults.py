@@ -47,7 +47,10 @@ def turnbuckles(bus: tuple[ODriveEmulator, PtyServer], ros_run: Callable[..., An
                  '-p', f'fingers.{name}.gear_ratio:=10.0',
                  '-p', f'fingers.{name}.travel_max_m:=0.02',
                  '-p', f'fingers.{name}.vel_limit_rev_s:=50.0',
-                 '-p', f'fingers.{name}.max_speed_m_s:=0.004']
+                 '-p', f'fingers.{name}.max_speed_m_s:=0.004',
+                 # The emulator's default rotor needs more than the current of the 40 N tension
+                 # limit to follow a 4 mm/s ramp.
+                 '-p', f'fingers.{name}.current_limit_a:=10.0']
     process = ros_run('jamming_control', 'turnbuckle_node', *args, name=NODE)
     ros_probe.wait_for_node(NODE, process=process)
     return process
@@ -201,12 +204,15 @@ def test_an_unplugged_slcan_adapter_is_reported_lost_and_reconnected_after_replu
     # Nothing refused while unplugged is replayed on the new bus, and the axes stay IDLE.
     assert all(cmd != ESTOP_CMD for _, cmd in drives.log[frames_before_replug:])
     assert drives.axis(0).state == IDLE and drives.axis(1).state == IDLE
+    # The e-stop asked for while unplugged stays latched: no move until clear_errors.
+    refused = move(ros_probe, 'left', 0.001)
+    assert not refused.success
+    assert refused.message == 'e-stop is latched: call ~/clear_errors before moving again'
+    assert trigger(ros_probe, 'clear_errors').success
     result = move(ros_probe, 'left', 0.001)
     assert result.success, result.message
 
 
-@pytest.mark.xfail(strict=True, reason='turnbuckle_node reports Reconnector.attempts (failed '
-                   'reopen attempts) as Connection.reconnects, not successful reconnections')
 def test_one_unplug_and_replug_counts_one_reconnection(
         bus: tuple[ODriveEmulator, PtyServer], turnbuckles: Any, ros_probe: Any,
         connections: list[Any]) -> None:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from jamming_sim.errors import ModelInputError, RigConfigError
 from jamming_sim.rig import Rig
 from jamming_sim.rig_description import RigDescription, load_rig_description
 
@@ -180,13 +181,135 @@ def test_a_jammed_pinch_on_the_25_mm_ball_holds_the_configured_perturbation() ->
     assert not rig.snapshot().grasp.held
 
 
-@pytest.mark.xfail(strict=True, reason='model gap: at equal cable tension the planar wedge + '
-                   'friction model gives the UNJAMMED pinch the larger holding force (more grip '
-                   'force left after bending the soft finger to contact); the paper measured '
-                   '>= 8x more with vacuum. See docs/sim.md, "Known gaps".')
-def test_a_pinch_without_vacuum_holds_several_times_less_than_with_vacuum() -> None:
+# ---------------------------------------------------------------------------- pinch vs vacuum
+# Pull-out of two mirrored contacts beyond the equator (0 < h < rho, the config pinch: h ~ 1.2 mm,
+# rho ~ 15 mm), hand bounds from the contact.py formulas. For 0 <= x <= h the half-width w(x)
+# rises from l to rho, beyond x = h both w and (h - x) fall, so with the cage depth
+# delta = rho - l: N(x) <= N + K delta and ((h - x) + mu w) / rho <= mu + h / rho everywhere, and
+# at x = h, F = 2 mu (N + K delta). The pull-out is sampled every dx = (h + rho) / 63, so the
+# nearest sample is e <= dx / 2 from x = h, where w >= rho - e^2 / rho (sqrt(1 - t) >= 1 - t):
+#   2 (N + K delta - K e^2/rho)(mu - e/rho - mu e^2/rho^2) <= H <= 2 (N + K delta)(mu + h/rho)
+# The squeeze N holds by friction; the finger stiffness only through K delta, delta ~ h^2 / 2 rho.
+MU = 0.8  # GraspParams.contact_friction
+PULL_SAMPLES = 64  # GraspParams.pull_samples
+
+
+def cage_bracket(rig: Rig, squeeze_n: float) -> tuple[float, float]:
+    """Hand bounds (N) of the holding force of the rig's mirrored pinch at ``squeeze_n``."""
+    contacts = rig.grasp.contacts_of(rig.fingers)
+    assert len(contacts) == 2 and contacts[0] == pytest.approx(contacts[1])
+    h, ell, rho, n, k = contacts[0]
+    assert n == pytest.approx(squeeze_n, rel=1e-6)
+    assert 0.0 < h < rho
+    peak = n + k * (rho - ell)
+    e = 0.5 * (h + rho) / (PULL_SAMPLES - 1)
+    lower = 2.0 * (peak - k * e * e / rho) * (MU - e / rho - MU * e * e / rho**2)
+    return lower, 2.0 * peak * (MU + h / rho)
+
+
+def squeezed_pinches(squeeze_n: float) -> tuple[Rig, Rig]:
+    """(jammed, unjammed) 25 mm ball pinches, each finger pressing with ``squeeze_n``."""
+    jammed = jammed_rig(('finger_left', 'finger_right'))
+    free = Rig(description(), rate_hz=200.0)
+    for rig in (jammed, free):
+        rig.squeeze_to(squeeze_n)
+    return jammed, free
+
+
+def test_a_squeezed_pinch_holds_friction_on_the_squeeze_plus_stiffness_times_cage_depth() -> None:
+    pinches = squeezed_pinches(0.3)
+    for rig in pinches:
+        grasp = rig.snapshot().grasp
+        assert grasp.contact_forces_n == pytest.approx((0.3, 0.3), rel=1e-6)
+        lower, upper = cage_bracket(rig, 0.3)
+        assert lower <= grasp.holding_force_n <= upper
+        # The pure evaluation at the squeeze agrees with the fingers put there.
+        assert rig.grasp.holding_force_at_squeeze(rig.fingers, 0.3) == pytest.approx(
+            grasp.holding_force_n, rel=1e-6)
+    # Unjammed K: cantilever of EI = EI_S + EI_OFF (the 2 mm of gaps at EI_S change it < 0.5 %)
+    # to the contact at s_c = 26/39 L (the 40-point first-touch grid), cable clamped (rotational
+    # spring k_r = k_c arm^2 at the tip moment), pad 1/k_o = 1/2000 in series:
+    # 1/K = s_c^3/3EI - k_r (s_c^2/2EI)^2 / (1 + k_r L/EI) + 1/k_o.
+    free = pinches[1]
+    ei, s_c, k_r = EI_S + EI_OFF, LENGTH * 26.0 / 39.0, K_CABLE * ARM**2
+    opening = s_c**3 / (3.0 * ei) - k_r * (s_c**2 / (2.0 * ei)) ** 2 / (1.0 + k_r * LENGTH / ei)
+    assert free.grasp.contacts_of(free.fingers)[0][4] == pytest.approx(
+        1.0 / (opening + 1.0 / 2.0e3), rel=1e-2)
+
+
+def test_a_pinch_stopped_at_first_touch_holds_several_times_more_with_vacuum() -> None:
+    # Squeeze -> 0: H -> 2 mu K delta per pinch, so H_j / H_u -> K_j delta_j / (K_u delta_u)
+    # times a geometry factor within [lower_j / upper_u, upper_j / lower_u] (~[8.5, 11.0] here:
+    # K_j / K_u ~ 9.3 and near-equal cage depths of ~50 um).
+    jammed, free = squeezed_pinches(1e-6)
+    lo_j, up_j = cage_bracket(jammed, 1e-6)
+    lo_u, up_u = cage_bracket(free, 1e-6)
+    ratio = jammed.snapshot().grasp.holding_force_n / free.snapshot().grasp.holding_force_n
+    assert lo_j / up_u <= ratio <= up_j / lo_u
+    assert ratio >= 5.0
+
+
+def test_known_model_gap_a_pinch_squeezed_with_0_3_n_holds_barely_more_with_vacuum() -> None:
+    # The paper measured >= 8x more with vacuum. Here the contacts land ~1.2 mm past the equator,
+    # so K delta is 32 mN jammed and 3.3 mN unjammed against a 0.3 N squeeze: the ratio is
+    # (N + K_j delta_j) / (N + K_u delta_u) ~ 1.09 times the geometry factor, within the bracket
+    # (~[0.98, 1.22]); 5x would need a squeeze below ~4 mN. Measured: 1.03.
+    jammed, free = squeezed_pinches(0.3)
+    lo_j, up_j = cage_bracket(jammed, 0.3)
+    lo_u, up_u = cage_bracket(free, 0.3)
+    ratio = jammed.snapshot().grasp.holding_force_n / free.snapshot().grasp.holding_force_n
+    assert lo_j / up_u <= ratio <= up_j / lo_u
+    assert ratio < 2.0  # a model change that reaches the paper's ratio fails here: update docs
+
+
+def test_known_model_gap_at_equal_cable_tension_the_unjammed_pinch_holds_more() -> None:
+    # At equal tension T the squeeze is N = (T arm - M_c) A1 / (A2 + 1/k_o) (A1/A2 ~ 1.5/s_c
+    # for either finger): the stiff jammed finger spends more of the moment, M_c, reaching the
+    # ball, so it squeezes less and (K delta being small, see above) holds less. The paper
+    # measured >= 8x more with vacuum. Measured at 15 N: 0.50 N jammed, 1.38 N unjammed.
     jammed = jammed_rig(('finger_left', 'finger_right'))
     free = Rig(description(), rate_hz=200.0)
     for rig in (jammed, free):
         pull_to_tension(rig, 15.0)
-    assert free.snapshot().grasp.holding_force_n * 4.0 <= jammed.snapshot().grasp.holding_force_n
+    first_touch = []
+    for rig in (jammed, free):
+        law = rig.fingers[0].law
+        assert law is not None and law.contact is not None
+        first_touch.append(law.contact.moment_nm)
+    assert first_touch[0] > 2.0 * first_touch[1]  # M_c: 26 mN m jammed, 4.6 mN m unjammed
+    squeeze_j, squeeze_u = (rig.snapshot().grasp.contact_forces_n[0] for rig in (jammed, free))
+    assert 0.0 < squeeze_j < squeeze_u
+    assert free.snapshot().grasp.holding_force_n > jammed.snapshot().grasp.holding_force_n
+
+
+def test_squeezing_without_reaching_the_object_is_refused_and_changes_nothing() -> None:
+    rig = Rig(description(**FAR), rate_hz=200.0)
+    rig.set_cable_travel('left', 0.002)
+    rig.step()
+    with pytest.raises(ModelInputError, match='does not reach the object'):
+        rig.squeeze_to(0.3)
+    assert rig.finger_by_name['left'].travel_m == 0.002
+    with pytest.raises(ModelInputError, match='squeeze_n must be finite and positive'):
+        rig.squeeze_to(-0.3)
+    with pytest.raises(ModelInputError, match='squeeze_n must be finite and positive'):
+        rig.grasp.holding_force_at_squeeze(rig.fingers, math.nan)
+
+
+def test_a_new_object_respaces_the_fingers_around_it() -> None:
+    rig = Rig(load_rig_description(CONFIG), rate_hz=200.0)
+    text = rig.set_object('ball', 0.2, (0.0, 0.11, 0.0), 0.05)
+    # Spacing = D + 2 (half finger thickness + clearance): wider than the ball by the fingers.
+    assert 0.2 < rig.grasp.spacing_m < 0.2 + 0.03
+    assert text.startswith('ball of 200 mm at (0.000, 0.110) m, fingers ')
+    assert rig.snapshot().object_diameter_m == 0.2
+
+
+def test_a_non_physical_object_is_refused_and_nothing_changes() -> None:
+    rig = Rig(load_rig_description(CONFIG), rate_hz=200.0)
+    before = rig.grasp
+    with pytest.raises(RigConfigError,
+                       match=r"object shape must be 'ball' or 'cylinder', got 'cube'"):
+        rig.set_object('cube', 0.02, (0.0, 0.05, 0.0), 0.01)
+    with pytest.raises(RigConfigError, match=r'diameter and mass must be positive, got -0.02 m'):
+        rig.set_object('ball', -0.02, (0.0, 0.05, 0.0), 0.01)
+    assert rig.grasp is before

@@ -126,6 +126,6 @@ def render_parameters(desc: RigDescription, rig_description_path: str) -> str:
               f'{os.path.basename(desc.source)} by\n'
               f'#   jamming config params {rig_description_path} -o <this file>\n'
               f'# Edit the rig description, not this file. Units: SI (Pa gauge, m, N, s).\n')
-    body = yaml.safe_dump(node_parameters(desc, rig_description_path), sort_keys=False,
-                          default_flow_style=False, width=99)
+    body = str(yaml.safe_dump(node_parameters(desc, rig_description_path), sort_keys=False,
+                              default_flow_style=False, width=99))
     return header + body

@@ -45,7 +45,6 @@ from jamming_control.nodes.driver_base import DriverNode, LinkReport, connection
 from jamming_interfaces.action import MoveCable
 from jamming_interfaces.msg import CableState, CableTarget, Connection
 
-
 #: Samples in a row at the target tension before a tensioning ramp stops (rejects the motor's
 #: acceleration torque, which the torque-based tension estimate also contains).
 TENSION_STOP_SAMPLES = 3
@@ -246,6 +245,11 @@ class TurnbuckleNode(DriverNode):
     def _send_travel(self, name: str, travel_m: float, velocity_ff_m_s: float = 0.0) -> None:
         """Send a travel setpoint with the ramp's speed as velocity feed-forward (no lag)."""
         assert self.driver is not None
+        # Set_Input_Pos carries vel_ff as int16 x 0.001 rev/s: keep the feed-forward inside
+        # +/-32 rev/s of the motor (it only reduces tracking lag; the position is what counts).
+        transmission = self._finger(name).cfg.transmission
+        ff_limit = 32.0 * transmission.lead_m / transmission.gear_ratio
+        velocity_ff_m_s = max(-ff_limit, min(ff_limit, velocity_ff_m_s))
         try:
             self.driver.set_travel(name, travel_m, velocity_ff_m_s)
         except JammingControlError as error:
@@ -462,8 +466,9 @@ class TurnbuckleNode(DriverNode):
             assert self.driver is not None
             for name in self.fingers:
                 self.driver.clear_errors(name)
-            self.estopped = False
-            return 'Clear_Errors sent to every axis; e-stop latch released'
+            latched, self.estopped = self.estopped, False
+            return 'Clear_Errors sent to every axis' + ('; e-stop latch released' if latched
+                                                         else '')
 
         response.success, response.message = self.guarded(apply)
         return response

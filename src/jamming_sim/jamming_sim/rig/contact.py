@@ -28,9 +28,19 @@ centre, along d) and must open to the object's half-width at that height::
 ``H = max(0, max over x of F(x))`` for x from 0 until the object clears every finger. A contact
 beyond the equator (``h > 0``) cages the object and resists with the finger stiffness ``K``; a
 contact at the equator holds by friction only; one below it squeezes the object out. The grasp
-holds when ``H >= m g + perturbation_force_n``. Parameter sources: object from the rig
-description; ``mu_c`` (silicone fingertip on the object) and the clearance are ESTIMATES in
-:class:`GraspParams`.
+holds when ``H >= m g + perturbation_force_n``.
+
+For contacts beyond the equator (``0 < h < rho``) the maximum lies between ``x = 0`` and
+``x = h`` and, for two mirrored fingers (up to the sampling of ``x``)::
+
+    2 mu_c (N + K delta) <= H <= 2 (N + K delta)(mu_c + h / rho)
+
+with the cage depth ``delta = rho - l = rho - sqrt(rho^2 - h^2) ~ h^2 / (2 rho)``: the squeeze
+``N`` holds by friction, the finger stiffness only through ``K delta``.
+:meth:`Grasp.holding_force_at_squeeze` runs the test with every touching finger pressing with a
+given ``N`` (a grasp stopped at contact), :meth:`Grasp.evaluate` with the present forces (a grasp
+at a given cable tension). Parameter sources: object from the rig description; ``mu_c``
+(silicone fingertip on the object) and the clearance are ESTIMATES in :class:`GraspParams`.
 
 Pure, deterministic, not thread-safe (the rig serializes access).
 """
@@ -42,7 +52,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from jamming_sim.errors import RigConfigError
+from jamming_sim.errors import ModelInputError, RigConfigError
 from jamming_sim.rig.fingers import FingerBody
 from jamming_sim.rig_description import SimObjectSpec
 
@@ -161,14 +171,21 @@ class Grasp:
         force = np.sum(normal * (hx + self.params.contact_friction * w) / rho, axis=0)
         return max(0.0, float(np.max(force)))
 
-    def contacts_of(self, fingers: list[FingerBody]) -> list[tuple[float, float, float, float,
-                                                                    float]]:
-        """(h, l, rho, N, K) of every finger pressing on the object."""
+    def contacts_of(self, fingers: list[FingerBody], squeeze_n: float | None = None
+                    ) -> list[tuple[float, float, float, float, float]]:
+        """(h, l, rho, N, K) of every finger pressing on the object (m, m, m, N, N/m).
+
+        ``N`` is each finger's present normal force; with ``squeeze_n`` (N, > 0) every finger
+        whose cable law has a first touch is taken to press with ``squeeze_n`` instead (the
+        contact geometry and ``K`` do not depend on the squeeze in this model).
+        """
         out = []
         for f in fingers:
             law = f.law
-            n = f.contact_force_n()
-            if law is None or law.contact is None or n <= 0.0:
+            if law is None or law.contact is None:
+                continue
+            n = f.contact_force_n() if squeeze_n is None else squeeze_n
+            if n <= 0.0:
                 continue
             c = law.contact
             mount = self.mounts[f.name]
@@ -177,6 +194,22 @@ class Grasp:
             ell = abs(c.point[1] - vo)
             out.append((h, ell, math.hypot(h, ell), n, c.unload_stiffness_n_m))
         return out
+
+    def holding_force_at_squeeze(self, fingers: list[FingerBody], squeeze_n: float) -> float:
+        """H (N) of the dislodging test with every touching finger pressing with ``squeeze_n``.
+
+        The protocol of a pinch stopped at contact: each finger is at its first touch plus the
+        cable travel that gives the normal force ``squeeze_n`` (N), whatever its present tension;
+        the pull-out is :meth:`holding_force` on :meth:`contacts_of` with that squeeze. Reads the
+        fingers' cached cable laws (their vacuum levels); changes nothing. Fingers that do not
+        reach the object do not count (0 N if none does).
+
+        :raises ModelInputError: ``squeeze_n`` is not finite and positive.
+        """
+        if not (math.isfinite(squeeze_n) and squeeze_n > 0.0):
+            raise ModelInputError(f'grasp: squeeze_n must be finite and positive, '
+                                  f'got {squeeze_n!r}')
+        return self.holding_force(self.contacts_of(fingers, squeeze_n))
 
     def evaluate(self, fingers: list[FingerBody]) -> ContactState:
         """Contact forces, holding force and whether the grasp holds the perturbation."""

@@ -25,12 +25,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from jamming_sim.errors import RigConfigError
+from jamming_sim.errors import ModelInputError, RigConfigError
 from jamming_sim.rig.actuator import ActuatorParams, ShapeLockActuator
 from jamming_sim.rig.contact import ContactState, Grasp, GraspParams
 from jamming_sim.rig.fingers import FingerBody, FingerParams, FingerShapeSample
 from jamming_sim.rig.pneumatics import Line, PneumaticParams, Pneumatics, Regulator, Valve
-from jamming_sim.rig_description import LineKind, RigDescription
+from jamming_sim.rig_description import LineKind, RigDescription, SimObjectSpec
 
 
 @dataclass(frozen=True)
@@ -178,6 +178,43 @@ class Rig:
             raise RigConfigError(f'finger {finger}: travel must be finite, got {travel_m}')
         self._travel[finger] = float(travel_m)
 
+    def squeeze_to(self, squeeze_n: float) -> None:
+        """Set every finger's cable travel to its first touch plus the travel giving ``squeeze_n``.
+
+        The pinch protocol stopped at contact: each finger presses the object with the normal
+        force ``squeeze_n`` (N) under its present cable law (vacuum level); applied at once, no
+        time passes. The travel is found by bisection on :meth:`FingerBody.contact_force_n` (to
+        floating-point resolution); :meth:`snapshot` and :meth:`perturb` then evaluate that grasp
+        (its holding force is :meth:`Grasp.holding_force_at_squeeze` at ``squeeze_n``).
+
+        :raises ModelInputError: ``squeeze_n`` is not finite and positive, or a finger's free
+            bending path does not reach the object (nothing is changed then).
+        """
+        if not (math.isfinite(squeeze_n) and squeeze_n > 0.0):
+            raise ModelInputError(f'squeeze_n must be finite and positive, got {squeeze_n!r}')
+        starts = {}
+        for f in self.fingers:
+            if f.law is None or f.law.contact is None:
+                raise ModelInputError(f'finger {f.name}: its free bending path does not reach '
+                                      'the object; it cannot squeeze it')
+            # Cable travel at first touch: effective travel there minus the offset at 0 travel.
+            starts[f.name] = f.law.contact.travel_m - f.effective_travel(0.0)
+        for f in self.fingers:
+            lo = hi = starts[f.name]
+            step = 1e-4
+            f.set_state(hi, f.vacuum_pa)
+            while f.contact_force_n() < squeeze_n:
+                lo, hi, step = hi, hi + step, 2.0 * step
+                f.set_state(hi, f.vacuum_pa)
+            while lo < (mid := 0.5 * (lo + hi)) < hi:
+                f.set_state(mid, f.vacuum_pa)
+                if f.contact_force_n() < squeeze_n:
+                    lo = mid
+                else:
+                    hi = mid
+            self._travel[f.name] = hi
+            f.set_state(hi, f.vacuum_pa)
+
     # ------------------------------------------------------------------ stepping
     def step(self, n: int = 1) -> None:
         """Advance ``n`` fixed steps of ``dt``."""
@@ -219,6 +256,41 @@ class Rig:
         if not held:
             self.relinearize()
         return held
+
+    def set_object(self, shape: str, diameter_m: float, position_m: tuple[float, ...],
+                   mass_kg: float) -> str:
+        """Put another object in front of the grasper, as a user sets up the next trial.
+
+        The finger mounts are re-spaced around it (see :class:`Grasp`) and every cable law is
+        rebuilt. Returns a description of the scene.
+
+        :raises RigConfigError: a bad shape, size, mass or position, or a finger still pressing
+            on the present object (release first); nothing changes then.
+        """
+        if shape not in ('ball', 'cylinder'):
+            raise RigConfigError(f"object shape must be 'ball' or 'cylinder', got {shape!r}")
+        values = (diameter_m, mass_kg, *position_m)
+        if len(position_m) != 3 or not all(math.isfinite(v) for v in values):
+            raise RigConfigError(f'object diameter, mass and position must be finite, got '
+                                 f'{diameter_m!r}, {mass_kg!r}, {position_m!r}')
+        if diameter_m <= 0.0 or mass_kg <= 0.0:
+            raise RigConfigError(f'object diameter and mass must be positive, got '
+                                 f'{diameter_m} m and {mass_kg} kg')
+        touching = [f.name for f, force in zip(
+            self.fingers, self.grasp.evaluate(self.fingers).contact_forces_n, strict=True)
+            if force > 0.0]
+        if touching:
+            raise RigConfigError(f"fingers {', '.join(touching)} still touch the object: "
+                                 'release before changing it')
+        obj = SimObjectSpec(shape=shape, diameter_m=diameter_m,
+                            position_m=(position_m[0], position_m[1], position_m[2]),
+                            mass_kg=mass_kg)
+        self.grasp = Grasp(obj, self.fingers, self.physics.grasp,
+                           perturbation_force_n=self.grasp.perturbation_force_n)
+        self.object_diameter_m = diameter_m
+        self.relinearize()
+        return (f'{shape} of {diameter_m * 1000.0:.0f} mm at ({position_m[0]:.3f}, '
+                f'{position_m[1]:.3f}) m, fingers {self.grasp.spacing_m * 1000.0:.0f} mm apart')
 
     def relinearize(self) -> None:
         """Rebuild every finger's cable law now (after the object moved)."""
