@@ -7,17 +7,31 @@ find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 
-file(GLOB _msgs RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}" "msg/*.msg")
-file(GLOB _srvs RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}" "srv/*.srv")
-file(GLOB _actions RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}" "action/*.action")
-list(SORT _msgs)
-list(SORT _srvs)
-list(SORT _actions)
-
+# Listed explicitly (a glob is only evaluated when CMake configures, so a new file would
+# be missed by an incremental build).
 rosidl_generate_interfaces(${PROJECT_NAME}
-  ${_msgs}
-  ${_srvs}
-  ${_actions}
+  "msg/CableState.msg"
+  "msg/CableTarget.msg"
+  "msg/Connection.msg"
+  "msg/FingerShape.msg"
+  "msg/FingerState.msg"
+  "msg/GrasperState.msg"
+  "msg/LineState.msg"
+  "msg/RigSnapshot.msg"
+  "msg/SimGroundTruth.msg"
+  "msg/ValveBankState.msg"
+  "msg/ValveState.msg"
+  "srv/InjectFault.srv"
+  "srv/SetLinePressure.srv"
+  "srv/SetSimObject.srv"
+  "srv/SetValveState.srv"
+  "srv/StartRecording.srv"
+  "action/Grasp.action"
+  "action/Jam.action"
+  "action/MoveCable.action"
+  "action/Release.action"
+  "action/SetStiffness.action"
+  "action/ShapeLock.action"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )
 
