@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +23,7 @@ from jamming_control.cli import up
 from jamming_control.errors import JammingControlError
 
 PAPER_R2 = 0.9835  # the paper's shape-lock retention (20 layers, 16 kPa, 85 kPa)
+RETURNED_RAD = math.radians(3.0)  # an unlocked actuator counts as returned below this bend
 
 
 @dataclass
@@ -50,24 +52,41 @@ class Demo:
     """Runs the sequence against a stack that is up; collects the table."""
 
     def __init__(self, ros: Any, description: Any) -> None:
+        from jamming_control.nodes.driver_base import LATCHED_QOS
+        from jamming_interfaces.msg import GrasperState, SimGroundTruth
+
         self.ros = ros
         self.rig = description
         self.rows: list[StepResult] = []
+        self._latest: dict[str, tuple[Any, float]] = {}
+        self._arrived = threading.Condition()
+        # Standing subscriptions: a fresh one per question would wait for discovery each time.
+        for topic, msg_type, qos in (('sim/ground_truth', SimGroundTruth, 10),
+                                     ('grasper_state', GrasperState, LATCHED_QOS)):
+            ros.node.create_subscription(msg_type, topic, self._store(topic), qos)
+
+    def _store(self, topic: str) -> Any:
+        def store(msg: Any) -> None:
+            with self._arrived:
+                self._latest[topic] = (msg, time.monotonic())
+                self._arrived.notify_all()
+        return store
+
+    def _fresh(self, topic: str, timeout: float = 5.0) -> Any:
+        """The first message on ``topic`` received after this call."""
+        asked = time.monotonic()
+        with self._arrived:
+            ok = self._arrived.wait_for(
+                lambda: topic in self._latest and self._latest[topic][1] > asked, timeout)
+            if not ok:
+                raise JammingControlError(f'no {topic} message within {timeout:.0f} s')
+            return self._latest[topic][0]
 
     def truth(self) -> Any:
-        from jamming_interfaces.msg import SimGroundTruth
-
-        messages = self.ros.messages(SimGroundTruth, 'sim/ground_truth', 1, 5.0)
-        if not messages:
-            raise JammingControlError('no sim/ground_truth from the simulated rig')
-        return messages[0]
+        return self._fresh('sim/ground_truth')
 
     def mode(self) -> str:
-        from jamming_control.nodes.driver_base import LATCHED_QOS
-        from jamming_interfaces.msg import GrasperState
-
-        states = self.ros.messages(GrasperState, 'grasper_state', 1, 5.0, LATCHED_QOS)
-        return states[0].mode_name if states else 'unknown'
+        return str(self._fresh('grasper_state').mode_name)
 
     def goal(self, action_type: Any, name: str, goal: Any) -> tuple[Any, float]:
         start = time.monotonic()
@@ -111,9 +130,13 @@ class Demo:
                     f'R^2 >= 0.98 (paper {PAPER_R2}); model pump-down {predicted_lock:.1f} s')
         result, seconds = self.goal(ShapeLock, 'shape_lock', ShapeLock.Goal(unlock=True))
         bend = self.truth().actuator_bend_angle_rad
-        self.record('unlock', result.success and abs(bend) < 0.1, seconds,
+        deadline = time.monotonic() + 5.0  # the elastomer springs back as the vacuum goes
+        while abs(bend) >= RETURNED_RAD and time.monotonic() < deadline:
+            time.sleep(0.2)
+            bend = self.truth().actuator_bend_angle_rad
+        self.record('unlock', result.success and abs(bend) < RETURNED_RAD, seconds,
                     f'actuator bend {math.degrees(bend):.1f} deg; {result.message}',
-                    'the actuator returns (bend ~0 deg)')
+                    'the actuator returns (bend < 3 deg within 5 s)')
 
         for label, grasp_type, diameter, height in (
                 ('pinch 25 mm ball', Grasp.Goal.PINCH, 0.025, self.rig.sim.object.position_m[1]),
@@ -122,12 +145,19 @@ class Demo:
             result, seconds = self.goal(Grasp, 'grasp', Grasp.Goal(grasp_type=grasp_type))
             truth = self.truth()
             needed = self.rig.sim.object.mass_kg * 9.81 + self.rig.sim.perturbation_force_n
+            travel = max(result.measured.cable_travels_m or [0.0])
+            predicted = travel / b.grasp_speed_m_s
+            if grasp_type == Grasp.Goal.PINCH:
+                line = pneumatics.lines[next(iter(self.rig.fingers.values())).line]
+                predicted += pump_down_s(line.volume_m3, pneumatics.supply_conductance_m3_s,
+                                         b.jam_vacuum_pa, b.jam_tolerance_pa,
+                                         pneumatics.regulator_time_constant_s)
             self.record(label, result.success and truth.grasp_held, seconds,
                         f'holds {truth.holding_force_n:.2f} N (needs {needed:.2f} N), '
-                        f'mode {result.final_mode}',
+                        f'{travel * 1000:.1f} mm of cable, mode {result.final_mode}',
                         'held against the perturbation' + (
-                            ' with vacuum' if grasp_type == Grasp.Goal.PINCH else
-                            ' without vacuum'))
+                            ' with vacuum (jam first)' if grasp_type == Grasp.Goal.PINCH else
+                            ' without vacuum') + f'; model {predicted:.1f} s')
             result, seconds = self.goal(Release, 'release', Release.Goal())
             mode = self.mode()
             self.record(f'release ({label.split()[0]})', result.success and mode == 'SOFT',

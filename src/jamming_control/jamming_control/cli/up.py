@@ -125,27 +125,37 @@ def _wait_for_paths(bring: BringUp, paths: list[str], process: processes.Managed
 
 def _activate(ros: Any, bring: BringUp, process: processes.ManagedProcess,
               timeout: float) -> None:
-    from lifecycle_msgs.msg import Transition
-    from lifecycle_msgs.srv import ChangeState
+    """Configure then activate a lifecycle node; idempotent against lost service replies.
 
-    for transition, label in ((Transition.TRANSITION_CONFIGURE, 'configure'),
-                              (Transition.TRANSITION_ACTIVATE, 'activate')):
-        deadline = time.monotonic() + timeout
+    Before each transition the node's state is read (``get_state``): a transition whose reply
+    was lost on a loaded machine is not sent twice.
+    """
+    from lifecycle_msgs.msg import State, Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    steps = ((Transition.TRANSITION_CONFIGURE, 'configure', State.PRIMARY_STATE_INACTIVE),
+             (Transition.TRANSITION_ACTIVATE, 'activate', State.PRIMARY_STATE_ACTIVE))
+    deadline = time.monotonic() + timeout
+    for transition, label, target in steps:
         while True:
             bring.check_alive()
+            if time.monotonic() > deadline:
+                raise BringUpError(f'node {process.name} did not {label} within {timeout:.0f} s; '
+                                   f'last log lines:\n{process.tail()}')
             try:
+                state = ros.call(GetState, f'/{process.name}/get_state', GetState.Request(),
+                                 timeout=5.0).current_state.id
+                if state == target or (target == State.PRIMARY_STATE_INACTIVE
+                                       and state == State.PRIMARY_STATE_ACTIVE):
+                    break
                 response = ros.call(ChangeState, f'/{process.name}/change_state',
                                     ChangeState.Request(transition=Transition(id=transition)),
-                                    timeout=2.0)
-                break
+                                    timeout=10.0)
             except JammingControlError:
-                if time.monotonic() > deadline:
-                    raise BringUpError(f'node {process.name} offers no lifecycle service after '
-                                       f'{timeout:.0f} s; last log lines:\n'
-                                       f'{process.tail()}') from None
-        if not response.success:
-            raise BringUpError(f'node {process.name} refused to {label}; last log lines:\n'
-                               f'{process.tail()}')
+                continue  # not up yet, or the reply was lost: read the state again
+            if not response.success:
+                raise BringUpError(f'node {process.name} refused to {label}; last log lines:\n'
+                                   f'{process.tail()}')
     print(f'  active  {process.name}', flush=True)
 
 
