@@ -7,7 +7,6 @@ from pathlib import Path
 
 import pytest
 import yaml
-
 from jamming_control.bringup.params import node_parameters, render_parameters
 from jamming_sim.rig_description import load_rig_description
 

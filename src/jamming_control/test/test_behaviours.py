@@ -4,6 +4,7 @@ import re
 from pathlib import Path
 
 import pytest
+import yaml
 from jamming_control.errors import ConfigError, LimitError
 from jamming_control.modes.behaviours import (
     FaultMonitor,
@@ -33,9 +34,21 @@ from jamming_control.modes.observation import (
     ValveState,
 )
 from jamming_sim.errors import ModelInputError
-from jamming_sim.rig_description import load_rig_description
+from jamming_sim.rig_description import RigDescription, parse_rig_description
 
-RIG = load_rig_description(Path(__file__).resolve().parents[3] / 'config' / 'rig_sim.yaml')
+_CONFIG = Path(__file__).resolve().parents[3] / 'config' / 'rig_sim.yaml'
+
+
+def _rig_with_fixed_goal_defaults() -> RigDescription:
+    # The sequencers are tested against goal defaults fixed here, not against the simulator's
+    # tuning in config/rig_sim.yaml: pinch 15 N, wrap 8 N, contact torque rise 3 mN m.
+    data = yaml.safe_load(_CONFIG.read_text())
+    data['behaviour'].update(pinch_target_tension_n=15.0, wrap_target_tension_n=8.0,
+                             contact_torque_rise_nm=0.003)
+    return parse_rig_description(data, str(_CONFIG))
+
+
+RIG = _rig_with_fixed_goal_defaults()
 P, H, V = ValveState.PRESSURIZE, ValveState.HOLD, ValveState.VENT
 LINES = ('finger_left', 'finger_right', 'lock', 'actuator')
 
@@ -272,8 +285,9 @@ def test_pinch_stops_at_the_target_tension_and_says_no_contact_was_seen() -> Non
     assert s.outcome is not None
     assert s.outcome.success
     assert not s.outcome.contact
-    assert s.outcome.message.endswith('no contact detected on every finger: check that the '
-                                      'object is there')
+    assert s.outcome.message.endswith('the drives did not confirm contact on every finger '
+                                      '(the grasp ended on its target tension): check '
+                                      'that the object is there')
 
 
 def test_a_stalled_cable_counts_as_contact() -> None:

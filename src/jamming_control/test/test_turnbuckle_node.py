@@ -77,6 +77,7 @@ def test_a_travel_move_turns_the_motor_by_travel_over_lead_times_gearing(
 
     drives, _ = bus
     joints = ros_probe.collect(JointState, f'/{NODE}/joint_states')
+    assert ros_probe.wait_until(lambda: bool(joints), 10.0)  # the axes are heard from
     result = move(ros_probe, 'left', 0.005)
     assert result is not None and result.success, result
     # 5 mm of cable = 5 turnbuckle revolutions = 50 motor revolutions: the last Set_Input_Pos.
