@@ -156,8 +156,9 @@ def test_plot_data_marks_each_behaviour_phase_with_its_span(rig_bag: Path) -> No
     assert data.modes.values == [1.0, 2.0, 2.0, 8.0, 10.0, 10.0]
     assert data.mode_names[8] == 'PINCHING' and data.mode_names[10] == 'GRASP_HOLD'
     assert data.valve_names[1] == 'PRESSURIZE'
-    assert data.pressures_kpa['finger_left measured'].values[3] == -3.0
-    assert data.pressures_kpa['/vacuum/pressure (absolute)'].values[0] == 101.325
+    assert data.pressures_kpa['finger_left'].values[3] == -3.0
+    # With every line's gauge pressure in GrasperState, absolute FluidPressure is not drawn.
+    assert '/vacuum/pressure (absolute)' not in data.pressures_kpa
     assert data.tensions_n['left'].values == [0.0, 2.0, 4.0, 6.0, 8.0, 10.0]
 
 

@@ -308,9 +308,13 @@ def collect_plot_data(reader: BagReader) -> PlotData:
     ]
     if not wanted:
         return data
+    # What each source contributes, best first: the mode manager's GrasperState has every
+    # line's chamber pressure and valve state; the valve board's read-back is the truth for
+    # valves; a regulator's LineState has its setpoint; FluidPressure only when nothing else.
+    have_grasper = bool(by_type.get(GRASPER_STATE))
     have_lines = bool(by_type.get(LINE_STATE))
     have_cables = bool(by_type.get(CABLE_STATE))
-    have_valves = bool(by_type.get(VALVE_BANK_STATE)) or have_lines
+    have_bank = bool(by_type.get(VALVE_BANK_STATE))
     decoder = Decoder(reader)
     start = reader.start_ns
     phase_start: float | None = None
@@ -329,30 +333,28 @@ def collect_plot_data(reader: BagReader) -> PlotData:
                 if phase_label and phase_start is not None:
                     data.phases.append((phase_start, now, phase_label))
                 phase_start, phase_label = now, label
-            if not have_lines:
-                for line in value.lines:
-                    _series(data.pressures_kpa, f'{line.name} measured').add(
-                        now, line.measured_pa / 1e3
-                    )
-                    _series(data.pressures_kpa, f'{line.name} setpoint').add(
-                        now, line.setpoint_pa / 1e3
-                    )
-                    if not have_valves:
-                        _series(data.valves, line.name).add(now, float(line.valve_state))
+            for line in value.lines:
+                if line.valid:
+                    _series(data.pressures_kpa, f'{line.name}').add(now, line.measured_pa / 1e3)
+                if not have_bank:
+                    _series(data.valves, line.name).add(now, float(line.valve_state))
             if not have_cables:
                 for finger in value.fingers:
                     _series(data.tensions_n, finger.name).add(now, finger.cable_tension_n)
         elif message.type_name == LINE_STATE:
-            _series(data.pressures_kpa, f'{value.name} measured').add(now, value.measured_pa / 1e3)
             _series(data.pressures_kpa, f'{value.name} setpoint').add(now, value.setpoint_pa / 1e3)
-            _series(data.valves, value.name).add(now, float(value.valve_state))
+            if not have_grasper:
+                _series(data.pressures_kpa, f'{value.name} measured').add(
+                    now, value.measured_pa / 1e3)
+                if not have_bank:
+                    _series(data.valves, value.name).add(now, float(value.valve_state))
         elif message.type_name == CABLE_STATE:
             _series(data.tensions_n, value.finger).add(now, value.cable_tension_n)
             _series(data.tensions_n, f'{value.finger} target').add(now, value.target_tension_n)
-        elif message.type_name == VALVE_BANK_STATE and not have_lines:
+        elif message.type_name == VALVE_BANK_STATE:
             for line in value.lines:
                 _series(data.valves, line.line).add(now, float(line.state))
-        elif message.type_name == FLUID_PRESSURE:
+        elif message.type_name == FLUID_PRESSURE and not (have_grasper or have_lines):
             _series(data.pressures_kpa, f'{message.topic} (absolute)').add(
                 now, value.fluid_pressure / 1e3
             )
