@@ -101,7 +101,7 @@ Schema (every key required unless marked optional)::
 
     <structure> = {n_layers: int 1..200, stacks: int 1..20, gap_m: >= 0, strip_width_m,
                    strip_thickness_m, strip_length_m: (0, 1], youngs_modulus_pa: (0, 1e13],
-                   poisson_ratio: [0, 0.5), friction_coefficient: (0, 5]}
+                   poisson_ratio: [0, 0.5), friction_coefficient: (0, 2]}
 
 Thread-safety: everything returned is immutable; the functions keep no state.
 """
@@ -845,7 +845,7 @@ class _Parser:
             strip_length_m=sec.number('strip_length_m', 0.0, 1.0, lo_open=True),
             youngs_modulus_pa=sec.number('youngs_modulus_pa', 0.0, 1e13, lo_open=True),
             poisson_ratio=sec.number('poisson_ratio', 0.0, 0.5, hi_open=True),
-            friction_coefficient=sec.number('friction_coefficient', 0.0, 5.0, lo_open=True),
+            friction_coefficient=sec.number('friction_coefficient', 0.0, 2.0, lo_open=True),
         )
         sec.done()
         return spec

@@ -53,9 +53,10 @@ from typing import Protocol
 import numpy as np
 
 from jamming_sim.errors import RigConfigError
-from jamming_sim.model.finger import Finger, evenly_spaced_stacks
-from jamming_sim.model.materials import SYLGARD_184, FloatArray, Material
+from jamming_sim.model.finger import Finger
+from jamming_sim.model.materials import FloatArray
 from jamming_sim.rig_description import FingerSpec
+from jamming_sim.rig_models import finger_model
 
 REGIME_UNJAMMED = 0
 REGIME_PRE_SLIP = 1
@@ -91,19 +92,12 @@ class FingerParams:
 
 
 def build_finger_model(spec: FingerSpec, params: FingerParams) -> Finger:
-    """The model-library finger described by ``spec`` (see the module docstring)."""
-    j = spec.jamming
-    length = j.stacks * j.strip_length_m + (j.stacks - 1) * j.gap_m
-    material = Material(j.youngs_modulus_pa, j.poisson_ratio, min(j.friction_coefficient, 2.0))
-    height = j.n_layers * j.strip_thickness_m
-    ei_on = j.youngs_modulus_pa * j.strip_width_m * height**3 / 12.0
-    ei_off = ei_on / j.n_layers**2
-    ei_sub = spec.substrate_bending_stiffness_nm2 or math.sqrt(ei_on * ei_off)
-    thickness = (12.0 * ei_sub / (SYLGARD_184.modulus * j.strip_width_m)) ** (1.0 / 3.0)
-    stacks = evenly_spaced_stacks(length, j.stacks, j.gap_m, j.n_layers, j.strip_thickness_m,
-                                  material)
-    return Finger(length=length, width=j.strip_width_m, substrate_thickness=thickness,
-                  stacks=stacks, cable_arm=params.cable_arm_m)
+    """The model-library finger described by ``spec`` (see ``rig_models.finger_model``).
+
+    The stack's mode manager builds the same finger from the same description, so the sim and
+    the stack's predictions share one geometry.
+    """
+    return finger_model(spec, cable_arm_m=params.cable_arm_m)
 
 
 def segments(model: Finger) -> tuple[FloatArray, FloatArray, FloatArray]:
