@@ -261,9 +261,14 @@ class DriverNode(LifecycleNode):
             self._last_poll_error = ''
         except JammingControlError as error:
             text = str(error)
-            if text != self._last_poll_error:
+            # The same failure (its class) is logged once per 10 s: a lost port fails every
+            # poll, with a changing "next attempt in ..." in the text.
+            kind = type(error).__name__
+            if kind != self._last_poll_error:
                 self.get_logger().warning(f'poll: {text}')
-            self._last_poll_error = text
+            else:
+                self.get_logger().warning(f'poll: {text}', throttle_duration_sec=10.0)
+            self._last_poll_error = kind
         self.publish_connection()
 
     # ---------------------------------------------------------------- commands

@@ -19,11 +19,16 @@ Observations come from the drivers' topics: ``<regulator>/state``, ``valves/stat
 states read back and each line's chamber pressure sensor) and ``turnbuckles/cable_states``. A
 line's pressure is its chamber sensor when it has one, else the regulator's reading while the
 line's inlet is open, else unknown. A driver silent for ``watchdog.observation_timeout_s`` is
-SILENT.
+SILENT. A driver's latched ``~/connection`` report newer than its last data message and not
+CONNECTED (a port gone, a bus lost: the driver stops publishing data then) gives the link state
+and its cause at once, without waiting for the silence timeout.
 
-Threading: a MultiThreadedExecutor; the control loop (timer, ``control_rate_hz``) owns the
-machine and the sequencer; action and service callbacks hand requests to it under a lock and
-wait for its answer.
+Threading: a MultiThreadedExecutor runs the subscriptions, actions and services; the control
+loop (``control_rate_hz``) runs on a thread of its own and owns the machine and the sequencer;
+action and service callbacks hand requests to it under a lock and wait for its answer. The loop
+is not an executor timer: each running goal holds an executor thread until it ends, and with as
+many goals and waiting calls as the executor has threads (one per core) a timer would never
+run again.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+import traceback
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -40,8 +46,7 @@ from jamming_sim.errors import JammingSimError
 from jamming_sim.rig_description import RigDescription, load_rig_description
 from jamming_sim.rig_models import finger_model
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.clock import Clock, ClockType
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
@@ -172,6 +177,12 @@ class ModeManagerNode(Node):
                                  10)
         self.create_subscription(CableState, f'{turnbuckles}/cable_states', self._on_cable, 20)
         self.create_subscription(SimGroundTruth, 'sim/ground_truth', self._on_truth, 10)
+        self.connections: dict[str, Latest] = {
+            node: Latest() for node in (*self.rig.regulators, valves, turnbuckles)}
+        for node, slot in self.connections.items():
+            self.create_subscription(Connection, f'{node}/connection', self._store(slot),
+                                     LATCHED_QOS)
+        self.valve_node, self.turnbuckle_node = valves, turnbuckles
 
         self.pressure_clients = {r: self.create_client(SetLinePressure, f'{r}/set_pressure')
                                  for r in self.rig.regulators}
@@ -200,11 +211,43 @@ class ModeManagerNode(Node):
                             callback_group=goals)
         self.create_service(SetValveState, 'set_line_valve', self._on_set_valve,
                             callback_group=goals)
-        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(control_period, self._tick, clock=self.steady,
-                          callback_group=MutuallyExclusiveCallbackGroup())
         self.get_logger().info(f"rig '{self.rig.name}' from {path}; mode STARTING: waiting for "
                                'the drivers')
+        self._stop_loop = threading.Event()
+        self._loop = threading.Thread(target=self._control_loop, args=(control_period,),
+                                      name='mode-manager-control', daemon=True)
+        self._loop.start()
+
+    def _control_loop(self, period: float) -> None:
+        """Run :meth:`_tick` every ``period`` s (steady clock) until :meth:`destroy_node`.
+
+        Its own thread (see the module docstring): a goal's execute callback holds an executor
+        thread while the goal runs, so a timer starved as soon as a second goal, a release or a
+        reset waited for the loop on a two-core machine, and the loop, its heartbeat and every
+        goal stalled. An error in a tick ends the loop, logged with its traceback: the heartbeat
+        stops and the drivers' watchdogs take the rig to its safe state.
+        """
+        due = time.monotonic()
+        while not self._stop_loop.is_set():
+            try:
+                self._tick()
+            except Exception:
+                if not self.context.ok():
+                    return  # shutting down: the publishers are gone
+                self.get_logger().fatal(f'control loop stopped: {traceback.format_exc()}')
+                raise
+            due += period
+            now = time.monotonic()
+            if due < now - period:  # fell behind on a loaded machine: do not burst
+                due = now
+            self._stop_loop.wait(max(due - now, 0.0))
+
+    def destroy_node(self) -> None:
+        """Stop the control loop (waits up to 2 s for its tick), then destroy the node."""
+        self._stop_loop.set()
+        if self._loop.is_alive() and self._loop is not threading.current_thread():
+            self._loop.join(timeout=2.0)
+        super().destroy_node()
 
     # ================================================================ observations
     def _store(self, slot: Latest) -> Any:
@@ -224,14 +267,16 @@ class ModeManagerNode(Node):
         """Assemble an Observation from the newest driver messages (see the module docstring)."""
         timeout = self.rig.watchdog.observation_timeout_s
         board = self.valve_state
-        board_link, board_detail = self._link_of(board, 'valve board', now, timeout)
+        board_link, board_detail = self._link_of(board, 'valve board', now, timeout,
+                                                 self.connections[self.valve_node])
         valves = {}
         if board.msg is not None:
             valves = {v.line: v for v in board.msg.lines}
         lines = {}
         for name, spec in self.rig.lines.items():
             regulator = self.regulator_state[spec.regulator]
-            link, detail = self._link_of(regulator, spec.regulator, now, timeout)
+            link, detail = self._link_of(regulator, spec.regulator, now, timeout,
+                                         self.connections[spec.regulator])
             valve = valves.get(name)
             state = _VALVE.get(valve.state, ValveState.UNKNOWN) if valve else ValveState.UNKNOWN
             if spec.sensor is not None:
@@ -247,7 +292,8 @@ class ModeManagerNode(Node):
                                           valid=valid, detail=detail)
         fingers = {}
         for name, slot in self.cable_state.items():
-            link, detail = self._link_of(slot, f'finger {name} drive', now, timeout)
+            link, detail = self._link_of(slot, f'finger {name} drive', now, timeout,
+                                         self.connections[self.turnbuckle_node])
             msg = slot.msg
             if msg is None:
                 continue
@@ -258,9 +304,13 @@ class ModeManagerNode(Node):
                            valve_board_detail=board_detail)
 
     @staticmethod
-    def _link_of(slot: Latest, device: str, now: float, timeout: float) -> tuple[Link, str]:
+    def _link_of(slot: Latest, device: str, now: float, timeout: float,
+                 report: Latest) -> tuple[Link, str]:
         if slot.msg is None:
             return Link.DISCONNECTED, f'no message from {device} yet'
+        if report.msg is not None and report.at >= slot.at and (
+                report.msg.state != Connection.STATE_CONNECTED):
+            return _LINK.get(report.msg.state, Link.DISCONNECTED), report.msg.detail
         if now - slot.at > timeout:
             return Link.SILENT, f'no message from {device} for {now - slot.at:.1f} s'
         connection = slot.msg.connection
