@@ -91,6 +91,9 @@ from jamming_interfaces.msg import (
 )
 from jamming_interfaces.srv import SetLinePressure, SetValveState
 
+#: A driver command without a reply after this long failed (the driver died mid-call), s.
+COMMAND_REPLY_TIMEOUT_S = 3.0
+
 _LINK = {Connection.STATE_DISCONNECTED: Link.DISCONNECTED,
          Connection.STATE_CONNECTING: Link.CONNECTING,
          Connection.STATE_CONNECTED: Link.CONNECTED,
@@ -190,7 +193,8 @@ class ModeManagerNode(Node):
         self.estop_client = self.create_client(Trigger, f'{turnbuckles}/estop')
         self.cable_pub = self.create_publisher(CableTarget, f'{turnbuckles}/cable_target', 20)
         self.queues: dict[str, deque[tuple[Command, Request | None]]] = {}
-        self.busy: set[str] = set()
+        # device key -> (future, client, command, owner, sent at): one call in flight per device
+        self.in_flight: dict[str, tuple[Any, Any, Command, Request | None, float]] = {}
 
         self.state_pub = self.create_publisher(GrasperState, 'grasper_state', LATCHED_QOS)
         self.heartbeat_pub = self.create_publisher(Header, 'jamming/heartbeat', 10)
@@ -322,6 +326,7 @@ class ModeManagerNode(Node):
         obs = self.observe(now)
         self.last_obs = obs
         with self.lock:
+            self._expire_calls(now)
             self._check_links(obs)
             self._check_faults(obs)
             self._take_requests(obs)
@@ -410,7 +415,10 @@ class ModeManagerNode(Node):
             running.feedback(step.feedback.phase, step.feedback.elapsed_s)
         if step.event is not None:
             final = step.outcome.final_mode if step.outcome is not None else None
-            self._apply(step.event, obs, final_mode=final)
+            # A failure's message is the fault cause when the failure latches a FAULT.
+            detail = step.outcome.message if step.outcome is not None and (
+                not step.outcome.success) else ''
+            self._apply(step.event, obs, final_mode=final, detail=detail)
 
     def _apply(self, event: Event, obs: Observation, *, detail: str = '',
                final_mode: Mode | None = None, incoming: Request | None = None,
@@ -478,7 +486,7 @@ class ModeManagerNode(Node):
             self._pump(key)
 
     def _pump(self, key: str) -> None:
-        if key in self.busy or not self.queues.get(key):
+        if key in self.in_flight or not self.queues.get(key):
             return
         command, owner = self.queues[key].popleft()
         if isinstance(command, SetPressure):
@@ -489,26 +497,37 @@ class ModeManagerNode(Node):
             request = SetValveState.Request(line=command.line, state=_VALVE_MSG[command.state])
         if not client.service_is_ready():
             self._failed(command, owner, f'{client.srv_name} is not available')
-            self._pump_next(key)
+            self._pump(key)
             return
-        self.busy.add(key)
         future = client.call_async(request)
+        self.in_flight[key] = (future, client, command, owner, time.monotonic())
 
         def done(fut: Any) -> None:
-            response = fut.result() if fut.exception() is None else None
             with self.lock:
+                entry = self.in_flight.get(key)
+                if entry is None or entry[0] is not fut:
+                    return  # expired already (see _expire_calls)
+                del self.in_flight[key]
+                response = fut.result() if fut.exception() is None else None
                 if response is None:
                     self._failed(command, owner, f'{client.srv_name} failed: {fut.exception()}')
                 elif not response.accepted:
                     self._failed(command, owner, response.message)
-                self.busy.discard(key)
                 self._pump(key)
 
         future.add_done_callback(done)
 
-    def _pump_next(self, key: str) -> None:
-        self.busy.discard(key)
-        self._pump(key)
+    def _expire_calls(self, now: float) -> None:
+        """Fail calls a driver never answered (it died mid-call) so its queue moves on."""
+        for key, (future, client, command, owner, sent) in list(self.in_flight.items()):
+            if now - sent < COMMAND_REPLY_TIMEOUT_S:
+                continue
+            del self.in_flight[key]
+            client.remove_pending_request(future)
+            future.cancel()
+            self._failed(command, owner, f'{client.srv_name} did not answer within '
+                                         f'{COMMAND_REPLY_TIMEOUT_S:.1f} s')
+            self._pump(key)
 
     def _failed(self, command: Command, owner: Request | None, message: str) -> None:
         self.get_logger().warning(f'command {command} refused: {message}')
