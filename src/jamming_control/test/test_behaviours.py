@@ -697,3 +697,25 @@ def test_a_command_the_interlock_refuses_is_never_emitted_and_the_behaviour_hold
     assert s.outcome.message == ('interlock refused a command: cable speed 5.0 mm/s for finger '
                                  'left is outside (0, 1.0] mm/s')
     assert s.event is Event.BEHAVIOUR_FAILED
+
+
+def test_a_drive_lost_while_relaxing_is_skipped_at_once_and_named() -> None:
+    release = ReleaseBehaviour(RIG)
+    tensed = {'left': (0.01, 5.0, 0.004, False), 'right': (0.01, 5.0, 0.004, False)}
+    release.step(obs(0.0, fingers=tensed))
+    release.step(obs(0.1, fingers=tensed,
+                     finger_links={'right': (Link.CONNECTING, 'receive failed')}))
+    # The left cable gets home and the lines vent long before the 10 s relax timeout: the lost
+    # right drive is no longer waited for, and the release fails naming it.
+    s = release.step(obs(0.2, fingers={'left': (0.0, 0.0, 0.0, False),
+                                       'right': (0.01, 5.0, 0.004, False)},
+                         finger_links={'right': (Link.CONNECTING, 'receive failed')}))
+    for step in range(3, 20):  # 0.3 .. 1.9 s: far inside the 10 s relax timeout
+        if s.outcome is not None:
+            break
+        s = release.step(obs(step / 10.0,
+                             finger_links={'right': (Link.CONNECTING, 'receive failed')}))
+    assert s.outcome is not None
+    assert not s.outcome.success
+    assert 'finger right cable not relaxed (drive CONNECTING: receive failed)' in (
+        s.outcome.message)

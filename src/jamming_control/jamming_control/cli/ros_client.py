@@ -25,6 +25,38 @@ from rclpy.signals import SignalHandlerOptions
 from jamming_control.errors import JammingControlError, StackUnreachableError
 
 
+class RaceFreeActionClient(ActionClient):
+    """An ActionClient without the request/response race of rclpy 7.1 (ros2/rclpy#1123).
+
+    rclpy 7.1.5 registers a goal (result, cancel) request in its pending table only after
+    sending it; a response taken by the executor thread in between is dropped ("Ignoring
+    unexpected goal response ...") and the future never completes. Here sending and registering
+    hold one lock, and a taken response waits for that lock before it is looked up (the fix
+    rclpy took upstream in ros2/rclpy#1308).
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._race_lock = threading.Lock()
+
+    def send_goal_async(self, *args: Any, **kwargs: Any) -> Any:
+        with self._race_lock:
+            return super().send_goal_async(*args, **kwargs)
+
+    def _get_result_async(self, *args: Any, **kwargs: Any) -> Any:
+        with self._race_lock:
+            return super()._get_result_async(*args, **kwargs)
+
+    def _cancel_goal_async(self, *args: Any, **kwargs: Any) -> Any:
+        with self._race_lock:
+            return super()._cancel_goal_async(*args, **kwargs)
+
+    async def execute(self, taken_data: Any) -> Any:
+        with self._race_lock:
+            pass  # a request sent just before its response was taken is registered now
+        return await super().execute(taken_data)
+
+
 class GoalCancelled(JammingControlError):  # noqa: N818  (a condition, not a failure)
     """The user cancelled a goal with Ctrl-C; ``result`` holds the goal's final result."""
 
@@ -93,6 +125,11 @@ class RosClient:
     def close(self) -> None:
         """Stop spinning and shut the context down (idempotent)."""
         self.executor.shutdown(timeout_sec=1.0)
+        # rclpy's MultiThreadedExecutor.shutdown leaves its worker pool running until the
+        # executor is garbage-collected: stop it now (a private attribute of rclpy 7.1).
+        pool = getattr(self.executor, '_executor', None)
+        if pool is not None:
+            pool.shutdown(wait=True)
         self.node.destroy_node()
         self.context.try_shutdown()
         self._thread.join(timeout=2.0)
@@ -120,7 +157,7 @@ class RosClient:
                   on_feedback: Callable[[Any], None] | None = None,
                   timeout: float = 600.0) -> Any:
         """Send a goal and wait for its result; Ctrl-C cancels it (raises GoalCancelled)."""
-        client = ActionClient(self.node, action_type, name)
+        client = RaceFreeActionClient(self.node, action_type, name)
         try:
             if not client.wait_for_server(timeout_sec=10.0):
                 raise StackUnreachableError(f'action {name} is not available (is the stack '

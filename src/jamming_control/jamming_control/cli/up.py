@@ -16,6 +16,7 @@ import os
 import signal
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -160,19 +161,28 @@ def _activate(ros: Any, bring: BringUp, process: processes.ManagedProcess,
 
 
 def _wait_for_mode(ros: Any, bring: BringUp, timeout: float) -> str:
+    """Wait until grasper_state leaves STARTING; return the mode name (one subscription)."""
     from jamming_control.nodes.driver_base import LATCHED_QOS
     from jamming_interfaces.msg import GrasperState
 
-    deadline = time.monotonic() + timeout
-    mode = 'no grasper_state'
-    while time.monotonic() < deadline:
-        bring.check_alive()
-        states = ros.messages(GrasperState, 'grasper_state', 1, 1.0, LATCHED_QOS)
-        if states:
-            mode = states[0].mode_name
-            if states[0].mode != GrasperState.MODE_STARTING:
-                return mode
-    return mode
+    latest: list[Any] = []
+    arrived = threading.Event()
+
+    def store(msg: Any) -> None:
+        latest[:] = [msg]
+        if msg.mode != GrasperState.MODE_STARTING:
+            arrived.set()
+
+    subscription = ros.node.create_subscription(GrasperState, 'grasper_state', store,
+                                                LATCHED_QOS)
+    try:
+        deadline = time.monotonic() + timeout
+        while not arrived.wait(0.2) and time.monotonic() < deadline:
+            bring.check_alive()
+    finally:
+        ros.node.destroy_subscription(subscription)
+    return str(latest[0].mode_name) if latest else 'no grasper_state'
+
 
 
 class Session:

@@ -1143,6 +1143,14 @@ class ReleaseBehaviour(Behaviour):
             self._emit(MoveCable(name, CableMode.TRAVEL, spec.home_travel_m, 0.0,
                                  defaults.release_speed_m_s))
         while not all(self._at_home(name) for name in moving):
+            for name in list(moving):  # a drive lost while relaxing: skip it, say why, go on
+                finger = self._finger(name)
+                if finger is None or finger.link is not Link.CONNECTED:
+                    state = 'no reading' if finger is None else finger.link.name
+                    detail = f': {finger.detail}' if finger is not None and finger.detail else ''
+                    self._skipped.append(f'finger {name} cable not relaxed (drive {state}'
+                                         f'{detail})')
+                    moving.remove(name)
             if self._elapsed >= self.timeout_s:
                 parts = []
                 for name in moving:
