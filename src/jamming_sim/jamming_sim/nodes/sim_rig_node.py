@@ -39,6 +39,9 @@ from jamming_sim.rig.faults import FaultInjector
 from jamming_sim.rig.rig import Rig, RigSnapshot
 from jamming_sim.rig_description import load_rig_description
 
+#: Printed on stdout once every emulated device path exists (the launch file waits for it).
+DEVICES_READY = 'devices ready'
+
 
 class SimRigNode(Node):
     """The node (see the module docstring). :raises JammingSimError: bad description."""
@@ -77,6 +80,9 @@ class SimRigNode(Node):
         for name, dev_path in self.devices.paths().items():
             self.get_logger().info(f'device {name} at {dev_path}')
             print(f'device {name} {dev_path}', flush=True)
+        # rig.launch.py starts the drivers when it reads this line (SIM_READY there).
+        print(DEVICES_READY, flush=True)
+        self.get_logger().info(DEVICES_READY)
         self._stop = threading.Event()
         self._measured_rtf = 0.0
         self._thread = threading.Thread(target=self._run, name='sim-rig-physics', daemon=True)
