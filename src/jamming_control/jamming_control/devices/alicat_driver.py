@@ -18,12 +18,10 @@ still want it.
 
 from __future__ import annotations
 
-import contextlib
 import math
-import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from jamming_control.devices import alicat_codec as codec
 from jamming_control.devices.transport import (
@@ -31,7 +29,7 @@ from jamming_control.devices.transport import (
     Backoff,
     Clock,
     ConnectionState,
-    Reconnector,
+    SerialLink,
     SerialPort,
 )
 from jamming_control.devices.units import (
@@ -77,21 +75,7 @@ class RegulatorReading:
         return {code: codec.describe_status(code) for code in self.status}
 
 
-@dataclass(frozen=True)
-class LinkCounters:
-    """Counters of a serial link since construction (a node publishes them as diagnostics)."""
-
-    commands: int = 0
-    replies: int = 0
-    garbage_replies: int = 0
-    timeouts: int = 0
-    rejected: int = 0
-    stale_bytes_discarded: int = 0
-    link_losses: int = 0
-    reconnects: int = 0
-
-
-class AlicatRegulator:
+class AlicatRegulator(SerialLink[RegulatorReading]):
     """An Alicat-style regulator on a serial line (see the module docstring for the contract).
 
     :param opener: returns an open serial port (e.g. :class:`~.transport.SerialOpener`); called
@@ -161,34 +145,10 @@ class AlicatRegulator:
         self._setpoint_name = setpoint_column
         self._check_layout(layout)
         self._layout = layout
-        self.name = name
-        self._opener = opener
-        self._clock = clock
-        self._lock = threading.RLock()
-        self._port: SerialPort | None = None
-        self._state = ConnectionState.CLOSED
-        self._reconnector = Reconnector(backoff, clock)
-        self._consecutive_timeouts = 0
-        self._counters = LinkCounters()
+        super().__init__(opener, name=name, backoff=backoff, clock=clock)
         self._last_reading: RegulatorReading | None = None
 
     # ------------------------------------------------------------------ properties
-    @property
-    def connection_state(self) -> ConnectionState:
-        """CLOSED, CONNECTED or LOST (reconnecting)."""
-        return self._state
-
-    @property
-    def counters(self) -> LinkCounters:
-        """A snapshot of the link counters."""
-        with self._lock:
-            return self._counters
-
-    @property
-    def last_error(self) -> str:
-        """Why the link was lost or the last reconnect failed (empty when connected)."""
-        return self._reconnector.last_error
-
     @property
     def layout(self) -> codec.ColumnLayout:
         """The data-frame layout in use."""
@@ -216,22 +176,11 @@ class AlicatRegulator:
         with self._lock:
             if self._state is ConnectionState.CONNECTED and self._last_reading is not None:
                 return self._last_reading
-            self._state = ConnectionState.LOST
-            self._reconnector.lost('opening')
-            return self._connect()
-
-    def close(self) -> None:
-        """Close the port (idempotent). Commands then raise NotConnectedError until open()."""
-        with self._lock:
-            self._drop_port()
-            self._state = ConnectionState.CLOSED
+            return self._open_link()
 
     def __enter__(self) -> AlicatRegulator:
         self.open()
         return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     # ------------------------------------------------------------------ commands
     def poll(self) -> RegulatorReading:
@@ -370,61 +319,10 @@ class AlicatRegulator:
             )
         return float(gauge_pa)
 
-    def _count(self, **increments: int) -> None:
-        current = self._counters
-        self._counters = replace(
-            current, **{k: getattr(current, k) + v for k, v in increments.items()}
-        )
-
-    def _not_connected(self, what: str) -> NotConnectedError:
-        if self._state is ConnectionState.CLOSED:
-            return NotConnectedError(f'{self.name}: not open; command rejected')
-        wait = self._reconnector.seconds_until_attempt()
-        return NotConnectedError(
-            f'{self.name}: link lost ({self._reconnector.last_error}); {what}, next attempt in '
-            f'{wait:.2f} s; command rejected, not queued'
-        )
-
-    def _require_connected(self) -> None:
-        if self._state is not ConnectionState.CONNECTED or self._port is None:
-            raise self._not_connected('reconnecting')
-
-    def _drop_port(self) -> None:
-        port, self._port = self._port, None
-        if port is not None:
-            with contextlib.suppress(*SERIAL_LINK_ERRORS):
-                port.close()  # the port may be gone already; closing is best effort
-
-    def _lose(self, reason: str) -> None:
-        self._drop_port()
-        if self._state is ConnectionState.CONNECTED:
-            self._count(link_losses=1)
-        self._state = ConnectionState.LOST
-        self._reconnector.lost(reason)
-        self._consecutive_timeouts = 0
-
-    def _connect(self) -> RegulatorReading:
-        self._drop_port()
-        try:
-            self._port = self._opener()
-        except NotConnectedError as exc:
-            self._reconnector.failed(str(exc))
-            raise self._not_connected('cannot open port') from exc
-        was_lost_before = self._counters.link_losses > 0
-        self._state = ConnectionState.CONNECTED
-        try:
-            if self.query_layout_on_open:
-                self._query_layout_locked()
-            reading = self._poll_locked()
-        except (DeviceTimeoutError, ProtocolError, CommandRejectedError, NotConnectedError) as exc:
-            self._drop_port()
-            self._state = ConnectionState.LOST
-            self._reconnector.failed(f'probe failed: {exc}')
-            raise
-        self._reconnector.succeeded()
-        if was_lost_before:
-            self._count(reconnects=1)
-        return reading
+    def _probe(self) -> RegulatorReading:
+        if self.query_layout_on_open:
+            self._query_layout_locked()
+        return self._poll_locked()
 
     def _transaction(self, frame: bytes) -> bytes:
         """Send ``frame``, return one reply line (without CR). Lock held by the caller."""

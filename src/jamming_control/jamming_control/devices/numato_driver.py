@@ -17,22 +17,19 @@ cycle, resets) its relays and the first poll reports what it reads.
 
 from __future__ import annotations
 
-import contextlib
 import math
-import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from enum import Enum
 
 from jamming_control.devices import numato_codec as codec
-from jamming_control.devices.alicat_driver import LinkCounters
 from jamming_control.devices.transport import (
     SERIAL_LINK_ERRORS,
     Backoff,
     Clock,
     ConnectionState,
-    Reconnector,
+    SerialLink,
     SerialPort,
 )
 from jamming_control.errors import (
@@ -117,7 +114,7 @@ def _lines_from(
     return result
 
 
-class ValveManifold:
+class ValveManifold(SerialLink[dict[str, LineReadback]]):
     """The valve lines of one relay board (see the module docstring for the contract).
 
     :param opener: returns an open serial port; called by :meth:`open` and on reconnects.
@@ -151,34 +148,10 @@ class ValveManifold:
         self.relay_count = relay_count
         self.command_timeout_s = command_timeout_s
         self.silence_limit = silence_limit
-        self.name = name
-        self._opener = opener
-        self._clock = clock
-        self._lock = threading.RLock()
-        self._port: SerialPort | None = None
-        self._state = ConnectionState.CLOSED
-        self._reconnector = Reconnector(backoff, clock)
-        self._consecutive_timeouts = 0
+        super().__init__(opener, name=name, backoff=backoff, clock=clock)
         self._needs_resync = True
-        self._counters = LinkCounters()
 
     # ------------------------------------------------------------------ properties
-    @property
-    def connection_state(self) -> ConnectionState:
-        """CLOSED, CONNECTED or LOST (reconnecting)."""
-        return self._state
-
-    @property
-    def counters(self) -> LinkCounters:
-        """A snapshot of the link counters."""
-        with self._lock:
-            return self._counters
-
-    @property
-    def last_error(self) -> str:
-        """Why the link was lost or the last reconnect failed."""
-        return self._reconnector.last_error
-
     # ------------------------------------------------------------------ lifecycle
     def open(self) -> dict[str, LineReadback]:
         """Open the port, clear partial input with a lone CR, read every line's state.
@@ -188,22 +161,11 @@ class ValveManifold:
         :raises DeviceError: a line read both valves open (both were then commanded closed).
         """
         with self._lock:
-            self._state = ConnectionState.LOST
-            self._reconnector.lost('opening')
-            return self._connect()
-
-    def close(self) -> None:
-        """Close the port (idempotent). The relays keep their state."""
-        with self._lock:
-            self._drop_port()
-            self._state = ConnectionState.CLOSED
+            return self._open_link()
 
     def __enter__(self) -> ValveManifold:
         self.open()
         return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     # ------------------------------------------------------------------ commands
     def poll(self) -> dict[str, LineReadback]:
@@ -305,63 +267,9 @@ class ValveManifold:
             known = ', '.join(sorted(self.lines))
             raise ConfigError(f'unknown valve line {line!r}; known lines: {known}') from None
 
-    def _count(self, **increments: int) -> None:
-        c = self._counters
-        self._counters = replace(c, **{k: getattr(c, k) + v for k, v in increments.items()})
-
-    def _not_connected(self) -> NotConnectedError:
-        if self._state is ConnectionState.CLOSED:
-            return NotConnectedError(f'{self.name}: not open; command rejected')
-        wait = self._reconnector.seconds_until_attempt()
-        return NotConnectedError(
-            f'{self.name}: link lost ({self._reconnector.last_error}); reconnecting, next attempt '
-            f'in {wait:.2f} s; command rejected, not queued'
-        )
-
-    def _require_connected(self) -> None:
-        if self._state is not ConnectionState.CONNECTED or self._port is None:
-            raise self._not_connected()
-
-    def _drop_port(self) -> None:
-        port, self._port = self._port, None
-        if port is not None:
-            with contextlib.suppress(*SERIAL_LINK_ERRORS):
-                port.close()  # the port may be gone already; closing is best effort
-
-    def _lose(self, reason: str) -> None:
-        self._drop_port()
-        if self._state is ConnectionState.CONNECTED:
-            self._count(link_losses=1)
-        self._state = ConnectionState.LOST
-        self._reconnector.lost(reason)
-        self._consecutive_timeouts = 0
-
-    def _connect(self) -> dict[str, LineReadback]:
-        self._drop_port()
-        try:
-            self._port = self._opener()
-        except NotConnectedError as exc:
-            self._reconnector.failed(str(exc))
-            raise self._not_connected() from exc
-        had_losses = self._counters.link_losses > 0
-        self._state = ConnectionState.CONNECTED
+    def _probe(self) -> dict[str, LineReadback]:
         self._needs_resync = True
-        try:
-            states = self._read_states_locked()
-        except (DeviceTimeoutError, ProtocolError, NotConnectedError) as exc:
-            self._drop_port()
-            self._state = ConnectionState.LOST
-            self._reconnector.failed(f'probe failed: {exc}')
-            raise
-        self._reconnector.succeeded()
-        if had_losses:
-            self._count(reconnects=1)
-        return states
-
-    def _port_or_raise(self) -> SerialPort:
-        if self._port is None:
-            raise self._not_connected()
-        return self._port
+        return self._read_states_locked()
 
     def _resync(self, port: SerialPort) -> None:
         """Send a lone CR (clears partial input), swallow its echo and prompt."""

@@ -8,17 +8,24 @@ never sleeps.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
-from typing import Protocol
+from typing import Generic, Protocol, TypeVar
 
 import serial
 
-from jamming_control.errors import ConfigError, NotConnectedError
+from jamming_control.errors import (
+    CommandRejectedError,
+    ConfigError,
+    DeviceTimeoutError,
+    NotConnectedError,
+    ProtocolError,
+)
 
 Clock = Callable[[], float]
 
@@ -190,3 +197,142 @@ class Reconnector:
         with self._lock:
             self._backoff.reset()
             self.last_error = ''
+
+
+@dataclass(frozen=True)
+class LinkCounters:
+    """Counters of a serial link since construction (a node publishes them as diagnostics)."""
+
+    commands: int = 0
+    replies: int = 0
+    garbage_replies: int = 0
+    timeouts: int = 0
+    rejected: int = 0
+    stale_bytes_discarded: int = 0
+    link_losses: int = 0
+    reconnects: int = 0
+
+
+
+Probe = TypeVar('Probe')
+
+
+class SerialLink(Generic[Probe]):
+    """Link handling shared by the serial drivers: open, lose, reconnect with backoff, count.
+
+    Subclasses implement :meth:`_probe` (the first exchange after opening, whose result
+    :meth:`_connect` returns) and keep their own commands. State: CLOSED until opened; after a
+    port error or ``silence_limit`` timeouts the link is LOST, commands raise
+    :class:`NotConnectedError` at once (never queued) and :meth:`_connect` is retried when the
+    backoff allows. Every method taking ``_lock`` serialises with the others (one command in
+    flight); the lock is re-entrant so subclasses call these helpers with it held.
+    """
+
+    #: Errors of the first exchange that leave the link LOST rather than CONNECTED.
+    PROBE_ERRORS: tuple[type[Exception], ...] = (DeviceTimeoutError, ProtocolError,
+                                                 CommandRejectedError, NotConnectedError)
+
+    def __init__(self, opener: Callable[[], SerialPort], *, name: str,
+                 backoff: Backoff | None, clock: Clock) -> None:
+        self.name = name
+        self._opener = opener
+        self._clock = clock
+        self._lock = threading.RLock()
+        self._port: SerialPort | None = None
+        self._state = ConnectionState.CLOSED
+        self._reconnector = Reconnector(backoff, clock)
+        self._consecutive_timeouts = 0
+        self._counters = LinkCounters()
+
+    @property
+    def connection_state(self) -> ConnectionState:
+        """CLOSED, CONNECTED or LOST (reconnecting)."""
+        return self._state
+
+    @property
+    def counters(self) -> LinkCounters:
+        """A snapshot of the link counters."""
+        with self._lock:
+            return self._counters
+
+    @property
+    def last_error(self) -> str:
+        """Why the link was lost or the last reconnect failed (empty when connected)."""
+        return self._reconnector.last_error
+
+    def close(self) -> None:
+        """Close the port (idempotent). Commands then raise NotConnectedError until opened."""
+        with self._lock:
+            self._drop_port()
+            self._state = ConnectionState.CLOSED
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _probe(self) -> Probe:
+        """The first exchange on a freshly opened port (lock held)."""
+        raise NotImplementedError
+
+    def _count(self, **increments: int) -> None:
+        current = self._counters
+        self._counters = replace(
+            current, **{k: getattr(current, k) + v for k, v in increments.items()})
+
+    def _not_connected(self, what: str = 'reconnecting') -> NotConnectedError:
+        if self._state is ConnectionState.CLOSED:
+            return NotConnectedError(f'{self.name}: not open; command rejected')
+        wait = self._reconnector.seconds_until_attempt()
+        return NotConnectedError(
+            f'{self.name}: link lost ({self._reconnector.last_error}); {what}, next attempt in '
+            f'{wait:.2f} s; command rejected, not queued')
+
+    def _require_connected(self) -> None:
+        if self._state is not ConnectionState.CONNECTED or self._port is None:
+            raise self._not_connected()
+
+    def _port_or_raise(self) -> SerialPort:
+        if self._port is None:
+            raise self._not_connected()
+        return self._port
+
+    def _drop_port(self) -> None:
+        port, self._port = self._port, None
+        if port is not None:
+            with contextlib.suppress(*SERIAL_LINK_ERRORS):
+                port.close()  # the port may be gone already; closing is best effort
+
+    def _lose(self, reason: str) -> None:
+        self._drop_port()
+        if self._state is ConnectionState.CONNECTED:
+            self._count(link_losses=1)
+        self._state = ConnectionState.LOST
+        self._reconnector.lost(reason)
+        self._consecutive_timeouts = 0
+
+    def _open_link(self) -> Probe:
+        """Mark the link LOST (an explicit open) and connect now. Lock held by the caller."""
+        self._state = ConnectionState.LOST
+        self._reconnector.lost('opening')
+        return self._connect()
+
+    def _connect(self) -> Probe:
+        """Open the port and probe the device; on failure the link is LOST. Lock held."""
+        self._drop_port()
+        try:
+            self._port = self._opener()
+        except NotConnectedError as exc:
+            self._reconnector.failed(str(exc))
+            raise self._not_connected('cannot open port') from exc
+        was_lost_before = self._counters.link_losses > 0
+        self._state = ConnectionState.CONNECTED
+        try:
+            result = self._probe()
+        except self.PROBE_ERRORS as exc:
+            self._drop_port()
+            self._state = ConnectionState.LOST
+            self._reconnector.failed(f'probe failed: {exc}')
+            raise
+        self._reconnector.succeeded()
+        if was_lost_before:
+            self._count(reconnects=1)
+        return result
