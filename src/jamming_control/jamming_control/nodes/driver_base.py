@@ -83,7 +83,7 @@ class DriverNode(LifecycleNode):
     ``device_report() -> LinkReport`` describes the link.
     """
 
-    def __init__(self, node_name: str, device_name: str, **kwargs: Any) -> None:
+    def __init__(self, node_name: str, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         # rclpy's change_state service lets RCLError escape for a transition that does not exist
         # in the current state (e.g. configure while active), and the executor then ends the
@@ -92,8 +92,11 @@ class DriverNode(LifecycleNode):
         self._service_change_state.callback = self._refusing_unknown_transitions(
             self._service_change_state.callback)
         self._lifecycle_publishers: list[Any] = []
-        self.device_name = device_name
         self.params = Params(self)
+        self.device_name = self.params.string(
+            'device_name', self.get_name(), 'device name used in messages and diagnostics')
+        self.frame_id = self.params.string('frame_id', self.get_name(),
+                                           'frame_id of published headers')
         self.autostart = self.params.boolean(
             'autostart', False, 'configure and activate on start (for ros2 run)')
         self.poll_rate_hz = self.params.floating(

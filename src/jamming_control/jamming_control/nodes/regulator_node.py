@@ -37,10 +37,8 @@ class RegulatorNode(DriverNode):
     """Lifecycle node around :class:`AlicatRegulator` (see the module docstring)."""
 
     def __init__(self) -> None:
-        super().__init__('regulator', device_name='regulator')
+        super().__init__('regulator')
         p = self.params
-        self.device_name = p.string('device_name', self.get_name(),
-                                    'device name used in messages and diagnostics')
         self.port = p.string('port', 'loop://', 'serial port path or pyserial URL')
         self.baud = p.integer('baud', 19200, 'serial baud rate', 1200, 921600)
         self.unit_id = p.string('unit_id', 'A', 'Alicat unit ID',
@@ -61,7 +59,6 @@ class RegulatorNode(DriverNode):
                                   choices=['closed', 'position'])
         self.query_columns = p.boolean('query_columns', False,
                                        'read the column layout (??D*) on open')
-        self.frame_id = p.string('frame_id', self.get_name(), 'frame_id of published headers')
         self.driver: AlicatRegulator | None = None
         self.last: RegulatorReading | None = None
         self.pressure_pub = self.create_lifecycle_publisher(FluidPressure, '~/pressure', 10)

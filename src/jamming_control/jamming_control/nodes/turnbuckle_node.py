@@ -71,10 +71,8 @@ class TurnbuckleNode(DriverNode):
     """Lifecycle node around :class:`ODriveTurnbuckles` (see the module docstring)."""
 
     def __init__(self) -> None:
-        super().__init__('turnbuckles', device_name='turnbuckles')
+        super().__init__('turnbuckles')
         p = self.params
-        self.device_name = p.string('device_name', self.get_name(),
-                                    'device name used in messages and diagnostics')
         self.can_interface = p.string('can_interface', 'socketcan',
                                       'python-can interface (socketcan, slcan, virtual, ...)')
         self.can_channel = p.string('can_channel', 'can0',
@@ -106,7 +104,6 @@ class TurnbuckleNode(DriverNode):
         self.fingers: dict[str, FingerMotion] = {}
         for name in self.finger_names:
             self.fingers[name] = self._declare_finger(name)
-        self.frame_id = p.string('frame_id', self.get_name(), 'frame_id of published headers')
         self.bus: can.BusABC | None = None
         self.driver: odrive.ODriveTurnbuckles | None = None
         self.reconnector = Reconnector(Backoff(0.2, 5.0))

@@ -42,10 +42,8 @@ class ValveNode(DriverNode):
     """Lifecycle node around :class:`ValveManifold` (see the module docstring)."""
 
     def __init__(self) -> None:
-        super().__init__('valves', device_name='valves')
+        super().__init__('valves')
         p = self.params
-        self.device_name = p.string('device_name', self.get_name(),
-                                    'device name used in messages and diagnostics')
         self.port = p.string('port', 'loop://', 'serial port path or pyserial URL')
         self.baud = p.integer('baud', 115200, 'nominal baud rate (USB CDC)', 1200, 921600)
         self.relay_count = p.integer('relay_count', 8, 'relays on the board', 1, 32)
@@ -75,7 +73,6 @@ class ValveNode(DriverNode):
                               1.0e7)
             if adc >= 0:
                 self.sensors[line] = (adc, RatiometricSensor(low, high))
-        self.frame_id = p.string('frame_id', self.get_name(), 'frame_id of published headers')
         self.driver: numato.ValveManifold | None = None
         self.readback: dict[str, numato.LineReadback] = {}
         self.state_pub = self.create_lifecycle_publisher(ValveBankState, '~/state', 10)
