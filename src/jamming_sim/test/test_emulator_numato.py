@@ -43,3 +43,15 @@ def test_unknown_commands_get_only_the_prompt() -> None:
     assert board.receive(b'relay on 9\r', 0.0) == b'relay on 9\r\n\r>'  # board has relays 0-7
     assert board.relay_mask == 0
     assert board.receive(b'id get\r', 0.0) == b'id get\r\n\r00000000\n\r>'
+
+
+def test_an_emulators_history_stays_bounded_in_a_long_run() -> None:
+    from jamming_sim.emulators._history import append_bounded
+
+    history: list[int] = []
+    for i in range(10_001):
+        append_bounded(history, i, keep=1_000)
+    # Never more than 2 keep entries; the newest are always there, in order.
+    assert len(history) <= 2_000
+    assert history[-1] == 10_000
+    assert history == list(range(history[0], 10_001))

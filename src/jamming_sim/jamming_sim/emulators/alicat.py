@@ -19,6 +19,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from jamming_sim.emulators._history import append_bounded
 from jamming_sim.errors import EmulatorError
 
 #: Pa per device unit, by label (upper case), and whether the label is absolute.
@@ -230,7 +231,7 @@ class AlicatEmulator:
     def _answer(self, line: str) -> bytes:
         if not line:
             return b''
-        self.received.append(line)
+        append_bounded(self.received, line)
         if line[0].upper() != self.unit_id:
             return b''  # another unit on the line
         body = line[1:].upper()

@@ -16,6 +16,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 
+from jamming_sim.emulators._history import append_bounded
 from jamming_sim.errors import EmulatorError
 
 _DIGITS = '0123456789ABCDEFGHIJKLMNOPQRSTUV'
@@ -105,7 +106,7 @@ class NumatoEmulator:
     def _set_relays(self, mask: int, now: float) -> None:
         if mask != self._relays:
             self._relays = mask
-            self.history.append((now, mask))
+            append_bounded(self.history, (now, mask))
             if self.on_change is not None:
                 self.on_change(now, mask)
 
@@ -118,7 +119,7 @@ class NumatoEmulator:
     def _execute(self, line: str, now: float) -> str | None:
         if not line:
             return None
-        self.commands.append(line)
+        append_bounded(self.commands, line)
         words = line.split()
         cmd = [w.lower() for w in words]
         if cmd == ['ver']:

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import can
 
+from jamming_sim.emulators._history import append_bounded
 from jamming_sim.errors import EmulatorError
 
 HEARTBEAT = 0x01
@@ -251,7 +252,7 @@ class ODriveEmulator:
             cmd = arb_id & 0x1F
             if remote:
                 return self._answer_rtr(axis, cmd)
-            self.log.append((axis.node_id, cmd))
+            append_bounded(self.log, (axis.node_id, cmd))
             self._command(axis, cmd, data)
             return []
 
