@@ -717,5 +717,5 @@ def test_a_drive_lost_while_relaxing_is_skipped_at_once_and_named() -> None:
                              finger_links={'right': (Link.CONNECTING, 'receive failed')}))
     assert s.outcome is not None
     assert not s.outcome.success
-    assert 'finger right cable not relaxed (drive CONNECTING: receive failed)' in (
+    assert 'finger right drive CONNECTING: receive failed: cable not relaxed' in (
         s.outcome.message)

@@ -1148,8 +1148,8 @@ class ReleaseBehaviour(Behaviour):
                 if finger is None or finger.link is not Link.CONNECTED:
                     state = 'no reading' if finger is None else finger.link.name
                     detail = f': {finger.detail}' if finger is not None and finger.detail else ''
-                    self._skipped.append(f'finger {name} cable not relaxed (drive {state}'
-                                         f'{detail})')
+                    self._skipped.append(f'finger {name} drive {state}{detail}: cable not '
+                                         'relaxed')
                     moving.remove(name)
             if self._elapsed >= self.timeout_s:
                 parts = []
