@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import dataclasses
 import re
 from pathlib import Path
 
@@ -719,3 +720,14 @@ def test_a_drive_lost_while_relaxing_is_skipped_at_once_and_named() -> None:
     assert not s.outcome.success
     assert 'finger right drive CONNECTING: receive failed: cable not relaxed' in (
         s.outcome.message)
+
+
+def test_a_release_right_after_a_restart_waits_for_the_drives_first_readings() -> None:
+    release = ReleaseBehaviour(RIG)
+    no_drives = dataclasses.replace(obs(0.0), fingers={})
+    assert release.step(no_drives).outcome is None
+    assert release.step(dataclasses.replace(obs(0.2), fingers={})).outcome is None
+    # The readings arrive within the observation timeout: the release relaxes both cables.
+    s = release.step(obs(0.4, fingers={'left': (0.01, 5.0, 0.004, False),
+                                       'right': (0.01, 5.0, 0.004, False)}))
+    assert [c.finger for c in s.commands if isinstance(c, MoveCable)] == ['left', 'right']

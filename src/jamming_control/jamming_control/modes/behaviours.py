@@ -1132,6 +1132,11 @@ class ReleaseBehaviour(Behaviour):
         defaults = rig.behaviour
         final = self._keep_mode() if self.keep_vacuum else Mode.SOFT
         self._enter('relax')
+        # Right after a (re)start the drives may not have reported yet: give them the
+        # observation timeout before a finger counts as unreadable and is skipped.
+        while (any(self._finger(name) is None for name in rig.fingers)
+               and self._elapsed < rig.watchdog.observation_timeout_s):
+            yield
         moving = []
         for name, spec in rig.fingers.items():
             finger = self._finger(name)
