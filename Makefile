@@ -3,7 +3,7 @@ SHELL := /bin/bash
 .DEFAULT_GOAL := help
 ENV := source scripts/env.sh &&
 
-.PHONY: help setup shell test lint demo bench clean
+.PHONY: help setup shell test system-test lint demo bench clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
@@ -16,6 +16,9 @@ shell: setup  ## open a shell with the venv and install/setup.bash sourced, loca
 
 test: setup  ## lint, type-check and run every test (what CI runs)
 	@$(ENV) scripts/test.sh
+
+system-test: setup  ## the long whole-stack runs: fault matrix (writes docs/fault_matrix.md) and soak
+	@$(ENV) JAMMING_SOAK_CYCLES=$${JAMMING_SOAK_CYCLES:-100} python -m pytest -m system -s
 
 lint: setup  ## ruff and mypy only
 	@$(ENV) scripts/lint.sh

@@ -4,8 +4,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-# The soak's default length in the test run (tests/test_system_soak.py); the full 100-cycle
-# soak is `JAMMING_SOAK_CYCLES=100 make test` or the command in that test's docstring.
-export JAMMING_SOAK_CYCLES="${JAMMING_SOAK_CYCLES:-20}"
 scripts/lint.sh
-python -m pytest "$@"
+# The long whole-stack runs (soak, fault matrix; about 15 min) are `make system-test`.
+python -m pytest -m "not system" "$@"

@@ -67,7 +67,7 @@ from system_stack import (
     system_stack,
 )
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.system]
 
 DOC = ROOT / 'docs' / 'fault_matrix.md'
 BEHAVIOURS = ('shape_lock', 'pinch', 'wrap', 'release')

@@ -52,7 +52,7 @@ from system_stack import (
     system_stack,
 )
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.system]
 
 DEFAULT_CYCLES = 45
 CYCLES = int(os.environ.get('JAMMING_SOAK_CYCLES', str(DEFAULT_CYCLES)))
