@@ -331,10 +331,7 @@ class AlicatRegulator(SerialLink[RegulatorReading]):
             raise self._not_connected('reconnecting')
         self._count(commands=1)
         try:
-            stale = port.in_waiting
-            if stale:
-                port.reset_input_buffer()
-                self._count(stale_bytes_discarded=stale)
+            self._discard_stale(port)
             port.timeout = self.command_timeout_s
             port.write(frame)
             line = port.read_until(codec.CR)

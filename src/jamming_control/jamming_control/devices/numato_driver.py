@@ -276,10 +276,7 @@ class ValveManifold(SerialLink[dict[str, LineReadback]]):
         port.timeout = self.command_timeout_s
         port.write(codec.CR)
         port.read_until(codec.PROMPT)
-        stale = port.in_waiting
-        if stale:
-            port.reset_input_buffer()
-            self._count(stale_bytes_discarded=stale)
+        self._discard_stale(port)
         self._needs_resync = False
 
     def _command(self, text: str) -> str:
@@ -290,10 +287,7 @@ class ValveManifold(SerialLink[dict[str, LineReadback]]):
         try:
             if self._needs_resync:
                 self._resync(port)
-            stale = port.in_waiting
-            if stale:
-                port.reset_input_buffer()
-                self._count(stale_bytes_discarded=stale)
+            self._discard_stale(port)
             port.timeout = self.command_timeout_s
             port.write(frame)
             raw = port.read_until(codec.PROMPT)

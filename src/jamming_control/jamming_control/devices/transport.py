@@ -295,6 +295,13 @@ class SerialLink(Generic[Probe]):
             raise self._not_connected()
         return self._port
 
+    def _discard_stale(self, port: SerialPort) -> None:
+        """Drop bytes left from an earlier exchange (a late reply) and count them."""
+        stale = port.in_waiting
+        if stale:
+            port.reset_input_buffer()
+            self._count(stale_bytes_discarded=stale)
+
     def _drop_port(self) -> None:
         port, self._port = self._port, None
         if port is not None:
