@@ -2,9 +2,18 @@
 
 1. Recorder throughput: the ``recorder`` executable (its own process, raw subscriptions) records
    messages that this process publishes as fast as rclpy allows (pre-serialized bytes, reliable,
-   keep-last 5000). Its rate is messages recorded / span of their receive times. The limit is
-   mcap's Writer writing the same bytes directly (same compression and chunk size) in-process.
-   Printed: both rates, their ratio (target >= 50 %), the publisher's own rate and the loss.
+   keep-last 5000). The limit is mcap's Writer writing the same bytes directly (same compression
+   and chunk size) in-process. Two measures, both against that limit:
+
+   - capacity: messages recorded per CPU second the recorder process spent on them (user +
+     system time of all its threads from ``/proc/<pid>/stat``, its idle rate measured just before
+     subtracted), against the Writer's messages per CPU second (``time.process_time``). This is
+     the rate the recorder sustains when it has a core to itself: the ratio the target (>= 50 %)
+     is about;
+   - end to end: messages recorded / span of their receive times. On a small machine a Python
+     publisher is slower than the recorder (both share two cores), so this rate is the
+     publisher's, printed next to it; it shows the recorder kept up (loss 0), not its limit.
+
    Two sizes: sensor_msgs/FluidPressure (~60 B) and 64 KiB std_msgs/UInt8MultiArray.
 2. Player timing: a bag written by BagWriter (FluidPressure at 50 Hz and 1 kHz) replayed by the
    ``player`` executable at rate 1.0 into a subscriber here; lateness of each message is its
@@ -98,9 +107,17 @@ def large_payloads() -> tuple[Any, list[bytes]]:
     return UInt8MultiArray, out
 
 
-def mcap_rate(folder: Path, type_name: str, payloads: list[bytes], count: int) -> float:
-    """Messages/s of mcap's Writer writing the same bytes (zstd, 1 MiB chunks) to a file."""
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of every thread of process ``pid`` so far, s."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def mcap_rate(folder: Path, type_name: str, payloads: list[bytes], count: int
+              ) -> tuple[float, float]:
+    """mcap's Writer writing the same bytes (zstd, 1 MiB chunks) to a file: (msg/s, msg/CPU s)."""
     path = folder / 'direct.mcap'
+    cpu = time.process_time()
     start = time.perf_counter()
     with open(path, 'wb') as stream:
         writer = McapWriter(stream, chunk_size=CHUNK, compression=CompressionType.ZSTD)
@@ -112,8 +129,9 @@ def mcap_rate(folder: Path, type_name: str, payloads: list[bytes], count: int) -
             writer.add_message(channel, stamp, payloads[index % len(payloads)], stamp, index)
         writer.finish()
     elapsed = time.perf_counter() - start
+    cpu = time.process_time() - cpu
     path.unlink()
-    return count / elapsed
+    return count / elapsed, count / cpu
 
 
 def recorder_rate(probe: Probe, folder: Path, label: str, msg_type: Any, type_name: str,
@@ -132,11 +150,17 @@ def recorder_rate(probe: Probe, folder: Path, label: str, msg_type: Any, type_na
         probe.wait(lambda: publisher.get_subscription_count() >= 1, 30.0,
                    f'the recorder to subscribe to {topic}')
         probe.spin(0.5)
+        idle_start, idle_cpu = time.monotonic(), cpu_seconds(process.pid)
+        probe.spin(2.0)  # the recorder's own idle cost (status, discovery, flush timers)
+        idle_rate = (cpu_seconds(process.pid) - idle_cpu) / (time.monotonic() - idle_start)
+        cpu_before, wall_before = cpu_seconds(process.pid), time.monotonic()
         start = time.perf_counter()
         for index in range(count):
             publisher.publish(payloads[index % len(payloads)])
         publish_rate = count / (time.perf_counter() - start)
         probe.spin(3.0 if label == 'small' else 5.0)  # let the recorder drain its queue
+        busy_cpu = (cpu_seconds(process.pid) - cpu_before
+                    - idle_rate * (time.monotonic() - wall_before))
         process.signal(2)  # SIGINT: a clean finish
         process.process.wait(60)
         probe.node.destroy_publisher(publisher)
@@ -149,6 +173,8 @@ def recorder_rate(probe: Probe, folder: Path, label: str, msg_type: Any, type_na
     span = (times[-1] - times[0]) / 1e9 if len(times) > 1 else float('nan')
     shutil.rmtree(bag)
     return {'recorded': recorded, 'rate': (recorded - 1) / span if span else 0.0,
+            'capacity': recorded / busy_cpu if busy_cpu > 0 else float('nan'),
+            'busy_cpu': busy_cpu, 'idle_cpu_rate': idle_rate,
             'publish_rate': publish_rate, 'lost': count - recorded}
 
 
@@ -212,14 +238,19 @@ def main() -> int:
                 ('large', large_payloads, 'std_msgs/msg/UInt8MultiArray', options.large)):
             msg_type, payloads = factory()
             size = len(payloads[0])
-            limit = mcap_rate(folder, type_name, payloads, count)
+            limit, limit_cpu = mcap_rate(folder, type_name, payloads, count)
             result = recorder_rate(probe, folder, label, msg_type, type_name, payloads, count)
-            ratio = result['rate'] / limit
+            ratio = result['capacity'] / limit_cpu
             ratios.append(ratio)
-            print(f'   {label:5} ({size:6d} B): recorder {result["rate"]:9.0f} msg/s '
-                  f'({result["rate"] * size / 1e6:7.1f} MB/s), mcap Writer {limit:9.0f} msg/s '
-                  f'({limit * size / 1e6:7.1f} MB/s), ratio {ratio:6.1%} (target >= 50%); '
-                  f'publisher {result["publish_rate"]:.0f} msg/s, recorded '
+            print(f'   {label:5} ({size:6d} B): capacity {result["capacity"]:9.0f} msg/CPU s '
+                  f'({result["capacity"] * size / 1e6:7.1f} MB/CPU s; {result["busy_cpu"]:.2f} '
+                  f'CPU s for {result["recorded"]:.0f} messages, idle '
+                  f'{result["idle_cpu_rate"]:.1%} of a core subtracted), mcap Writer '
+                  f'{limit_cpu:9.0f} msg/CPU s: ratio {ratio:6.1%} (target >= 50%)')
+            print(f'   {"":5}  {"":8}  end to end {result["rate"]:9.0f} msg/s '
+                  f'({result["rate"] * size / 1e6:7.1f} MB/s) against the Writer\'s '
+                  f'{limit:9.0f} msg/s ({result["rate"] / limit:6.1%}), bounded by the '
+                  f'publisher\'s {result["publish_rate"]:.0f} msg/s; recorded '
                   f'{result["recorded"]:.0f}/{count} (lost {result["lost"]:.0f})')
         print('2. player timing at rate 1.0 (lateness against the recorded schedule)')
         for rate_hz in (50.0, 1000.0):

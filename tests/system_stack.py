@@ -18,6 +18,7 @@ AssertionError (with what was last seen) on a timeout. Not thread-safe: one test
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import signal
 import threading
@@ -164,6 +165,7 @@ class SystemStack:
     def __init__(self, session: Any, ros: Any, base: Path) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from jamming_control.nodes.driver_base import LATCHED_QOS
+        from std_msgs.msg import String
 
         from jamming_interfaces.action import Grasp, Release, ShapeLock
         from jamming_interfaces.msg import (
@@ -189,6 +191,7 @@ class SystemStack:
         self.connections = {name: Topic(node, Connection, f'{name}/connection', LATCHED_QOS)
                             for name in DRIVER_NODES}
         self.diagnostics = Topic(node, DiagnosticArray, '/diagnostics', 50)
+        self.recorder_status = Topic(node, String, 'recorder/status', LATCHED_QOS, keep=50)
         action_client = _locked_action_client_type()
         self.actions = {name: action_client(node, action_type, name) for name, action_type in (
             ('shape_lock', ShapeLock), ('grasp', Grasp), ('release', Release))}
@@ -270,6 +273,19 @@ class SystemStack:
         from jamming_interfaces.action import Release
 
         return self.goal('release', Release.Goal())
+
+    def stop_recording(self, timeout: float = 30.0) -> dict[str, Any]:
+        """Stop the recorder (``/recorder/stop``); its final ``~/status`` object (JSON)."""
+        from std_srvs.srv import Trigger
+
+        since = time.monotonic()
+        response = self.call(Trigger, 'recorder/stop', Trigger.Request())
+        assert response.success, f'recorder/stop refused: {response.message}'
+        _, msg = self.recorder_status.wait_for(
+            lambda m: json.loads(m.data).get('state') == 'idle', timeout, since=since,
+            what='the recorder idle after stop')
+        status: dict[str, Any] = json.loads(msg.data)
+        return status
 
     def call(self, srv_type: Any, name: str, request: Any) -> Any:
         return self.ros.call(srv_type, name, request, timeout=10.0)

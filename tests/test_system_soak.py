@@ -17,6 +17,10 @@ Pass criteria (independent of the code under test):
   of its starting RSS, whichever is larger (a one-descriptor-per-cycle leak fails from 4 cycles
   on; a 100 KiB-per-cycle leak fails from about 60 cycles on);
 - after the session no node process and no process of a node's process group is left.
+- the recorder (recording every topic the whole time) reports no drop: no middleware
+  message-lost event, no gap in a publisher's sequence numbers, no failed write; every rig topic
+  is in the bag, and the bag, read back with mcap's own reader, holds exactly the messages the
+  recorder counted. With 100 cycles (~15 minutes) this is the rig's real load for >10 minutes.
 
 Time base: the sim runs at ``real_time_factor`` 1 (the default). Its serial devices and ODrive
 axis dynamics run in wall-clock time whatever the factor, while pneumatics and mechanics run in
@@ -35,8 +39,10 @@ import os
 import statistics
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
+from mcap.reader import make_reader
 from system_stack import (
     BALL_MASS_KG,
     NEAR_AMBIENT_PA,
@@ -60,6 +66,10 @@ CYCLE_BUDGET_S = 30.0  # the pytest timeout allows this much per cycle (a cycle 
 FD_GROWTH_MAX = 2
 RSS_GROWTH_MAX_KIB = 4096
 RSS_GROWTH_MAX_FRAC = 0.05
+# Topics of every node at their configured rates (the bag must hold them all).
+RIG_TOPICS = ('/grasper_state', '/jamming/heartbeat', '/vacuum_regulator/state',
+              '/pressure_regulator/state', '/valves/state', '/turnbuckles/cable_states',
+              '/sim/ground_truth', '/diagnostics')
 NEEDED_N = BALL_MASS_KG * G + PERTURBATION_N  # 0.598 N
 
 
@@ -78,6 +88,45 @@ def _grasp_and_release(stack: SystemStack, label: str, cycle: int) -> tuple[floa
     assert all(abs(p) <= NEAR_AMBIENT_PA for p in gauge.values()), (
         f'cycle {cycle}: chambers not vented after the release: {gauge}')
     return grasp_s, release_s
+
+
+def _bag_counts(bag: Path) -> dict[str, int]:
+    """Messages per topic in every ``.mcap`` file of ``bag``, read with mcap's own reader."""
+    counts: dict[str, int] = {}
+    for path in sorted(bag.glob('*.mcap')):
+        with path.open('rb') as stream:
+            for _schema, channel, _message in make_reader(stream).iter_messages():
+                counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    return counts
+
+
+def _check_recording(status: dict[str, Any], duration: float) -> list[str]:
+    """The recorder's final status against the bag on disk: no drop, every message in the file.
+
+    The recorder counts drops from the middleware (message-lost events, gaps in the publishers'
+    sequence numbers) and failed writes; the bag is read back independently with mcap's reader.
+    """
+    topics: dict[str, dict[str, Any]] = status['topics']
+    counts = _bag_counts(Path(status['bag']))
+    print(f'  recording: {status["messages"]} messages on {len(topics)} topics over '
+          f'{status["elapsed_s"]:.0f} s ({duration:.0f} s of cycles), drops {status["drops"]}; '
+          f'bag {status["bag"]}')
+    for name in RIG_TOPICS:
+        if name in topics:
+            rate = topics[name]['messages'] / status['elapsed_s']
+            print(f'    {name:<28} {topics[name]["messages"]:>8} messages, {rate:6.1f} /s')
+    problems = []
+    if status['drops'] != 0:
+        lossy = {name: t['lost'] for name, t in topics.items() if t['lost']}
+        problems.append(f'the recorder dropped {status["drops"]} messages: {lossy}')
+    mismatched = {name: (t['messages'], counts.get(name, 0)) for name, t in topics.items()
+                  if counts.get(name, 0) != t['messages']}
+    if mismatched:
+        problems.append(f'bag counts differ from the recorder status (status, file): {mismatched}')
+    missing = [name for name in RIG_TOPICS if name not in topics]
+    if missing:
+        problems.append(f'rig topics not recorded: {missing}')
+    return problems
 
 
 def _window_mean(samples: list[dict[str, tuple[int, int]]], name: str, index: int,
@@ -112,6 +161,7 @@ def test_pinch_and_wrap_cycles_all_succeed_and_no_node_gains_descriptors_or_memo
             if cycle % max(1, CYCLES // 10) == 0 or cycle == CYCLES:
                 print(f'  cycle {cycle}/{CYCLES}: {time.monotonic() - started:.0f} s', flush=True)
         duration = time.monotonic() - started
+        recording = stack.stop_recording()
         pgids = dict(pids)  # every node is its own process group leader (start_new_session)
     # The session is closed: nothing of any node may be left.
     leftovers = [name for name, pgid in pgids.items() if process_group_alive(pgid)]
@@ -141,5 +191,6 @@ def test_pinch_and_wrap_cycles_all_succeed_and_no_node_gains_descriptors_or_memo
         if rss1 - rss0 > rss_bound:
             problems.append(f'{name}: RSS grew {rss1 - rss0:.0f} KiB (bound {rss_bound:.0f})')
     print(f'  leftover processes: {leftovers or "none"}')
+    problems += _check_recording(recording, duration)
     assert not leftovers, f'node processes left after the session: {leftovers}'
     assert not problems, '; '.join(problems)

@@ -263,10 +263,17 @@ def test_pinch_jams_first_then_tensions_until_contact() -> None:
     s = pinch.step(jammed_fingers(1.2, {'left': (0.001, 1.0, 0.0015, False),
                                         'right': (0.001, 1.0, 0.0015, False)}))
     assert s.commands == ()
-    # Left: torque 4.0 mN m above its 1.0 mN m start (threshold 3 mN m). Right: drive flag.
+    # Left: torque 4.0 mN m above its 1.0 mN m start (threshold 3 mN m), which must last the
+    # 0.1 s confirm time. Right: the drive's contact flag counts at once.
     s = pinch.step(jammed_fingers(1.4, {'left': (0.002, 5.4, 0.005, False),
                                         'right': (0.002, 2.0, 0.002, True)}))
-    assert s.commands == (StopCable('left'), StopCable('right'))
+    assert s.commands == (StopCable('right'),)
+    s = pinch.step(jammed_fingers(1.45, {'left': (0.002, 5.4, 0.005, False),
+                                         'right': (0.002, 2.0, 0.002, True)}))
+    assert s.commands == ()
+    s = pinch.step(jammed_fingers(1.5, {'left': (0.002, 5.4, 0.005, False),
+                                        'right': (0.002, 2.0, 0.002, True)}))
+    assert s.commands == (StopCable('left'),)
     assert s.outcome is not None
     assert s.event is Event.BEHAVIOUR_SUCCEEDED
     assert s.phase == 'hold'
@@ -282,6 +289,9 @@ def test_pinch_stops_at_the_target_tension_and_says_no_contact_was_seen() -> Non
     run_pinch_to_tension(pinch)
     s = pinch.step(jammed_fingers(1.1, {'left': (0.0005, 9.6, 0.0015, False),
                                         'right': (0.0005, 9.5, 0.0015, False)}))
+    assert s.outcome is None  # within 0.5 N of 10 N, but not yet for the 0.1 s confirm time
+    s = pinch.step(jammed_fingers(1.2, {'left': (0.0005, 9.6, 0.0015, False),
+                                        'right': (0.0005, 9.5, 0.0015, False)}))
     assert s.commands == ()
     assert s.outcome is not None
     assert s.outcome.success
@@ -289,6 +299,28 @@ def test_pinch_stops_at_the_target_tension_and_says_no_contact_was_seen() -> Non
     assert s.outcome.message.endswith('the drives did not confirm contact on every finger '
                                       '(the grasp ended on its target tension): check '
                                       'that the object is there')
+
+
+def test_a_tension_spike_as_the_cable_starts_does_not_end_the_grasp() -> None:
+    # The drive's tension comes from motor current, which also accelerates the rotor: the
+    # sim's drive read 22.8 N for 40 ms with the cable slack as a wrap started (soak, cycle 87).
+    pinch = PinchBehaviour(RIG, ['left'], target_tension_n=10.0)
+    pinch.step(obs(0.0))
+    pinch.step(jammed_fingers(1.0, {'left': (0.0, 0.2, 0.001, False)}))
+    s = pinch.step(jammed_fingers(1.02, {'left': (0.00005, 22.8, 0.0169, False)}))
+    assert (s.outcome, s.commands) == (None, ())
+    s = pinch.step(jammed_fingers(1.06, {'left': (0.00005, 22.8, 0.0169, False)}))
+    assert (s.outcome, s.commands) == (None, ())
+    s = pinch.step(jammed_fingers(1.08, {'left': (0.00024, -2.0, 0.0, False)}))
+    assert (s.outcome, s.commands) == (None, ())
+    # A real torque rise (below the target tension) counts once it has lasted 0.1 s.
+    for t in (1.10, 1.14, 1.18):
+        s = pinch.step(jammed_fingers(t, {'left': (0.0003, 9.0, 0.0085, False)}))
+        assert (s.outcome, s.commands) == (None, ())
+    s = pinch.step(jammed_fingers(1.20, {'left': (0.0003, 9.0, 0.0085, False)}))
+    assert s.commands == (StopCable('left'),)
+    assert s.outcome is not None
+    assert s.outcome.message == 'pinch grasp holds; left: motor torque rose 7.5 mN m (9.0 N)'
 
 
 def test_a_stalled_cable_counts_as_contact() -> None:
@@ -462,6 +494,9 @@ def test_wrap_vents_tensions_and_jams_after() -> None:
     assert dict(s.holds) == {}
     s = wrap.step(obs(1.0, fingers={'left': (0.02, 3.0, 0.004, False),
                                     'right': (0.02, 3.0, 0.004, False)}))
+    assert (s.phase, s.commands) == ('tension', ())  # the 3.5 mN m rise must last 0.1 s
+    s = wrap.step(obs(1.1, fingers={'left': (0.02, 3.0, 0.004, False),
+                                    'right': (0.02, 3.0, 0.004, False)}))
     assert s.phase == 'lock'
     assert s.commands == (StopCable('left'), StopCable('right'),
                           SetPressure('vacuum_regulator', -85000.0),
@@ -479,6 +514,8 @@ def test_a_wrap_without_jamming_holds_no_line() -> None:
     wrap.step(obs(0.0))
     wrap.step(obs(0.1))
     s = wrap.step(obs(0.2, fingers={'left': (0.01, 8.0, 0.006, False)}))
+    assert s.outcome is None  # at the 8 N target, not yet for the 0.1 s confirm time
+    s = wrap.step(obs(0.3, fingers={'left': (0.01, 8.0, 0.006, False)}))
     assert s.outcome is not None
     assert s.outcome.success
     assert s.commands == ()

@@ -75,8 +75,9 @@ Schema (every key required unless marked optional)::
       vent_threshold_pa, vent_timeout_s, lock_actuator_pressure_pa, lock_vacuum_pa,
       lock_settle_time_s, lock_tolerance_pa, lock_timeout_s, pinch_target_tension_n,
       wrap_target_tension_n, grasp_max_travel_m, grasp_speed_m_s, grasp_timeout_s,
-      tension_tolerance_n, contact_torque_rise_nm, contact_stall_travel_m, contact_stall_time_s,
-      hold_band_pa, release_speed_m_s, release_timeout_s, home_tolerance_m, stiffness_timeout_s
+      tension_tolerance_n, tension_confirm_time_s, contact_torque_rise_nm, contact_stall_travel_m,
+      contact_stall_time_s, hold_band_pa, release_speed_m_s, release_timeout_s, home_tolerance_m,
+      stiffness_timeout_s
       (see :class:`BehaviourDefaults` for units and ranges)
     safety:
       vacuum_limit_pa: float           # most negative gauge setpoint allowed, [-ambient, 0)
@@ -312,6 +313,7 @@ class BehaviourDefaults:
     grasp_speed_m_s: float
     grasp_timeout_s: float
     tension_tolerance_n: float
+    tension_confirm_time_s: float
     contact_torque_rise_nm: float
     contact_stall_travel_m: float
     contact_stall_time_s: float
@@ -956,6 +958,7 @@ class _Parser:
             grasp_speed_m_s=sec.number('grasp_speed_m_s', 0.0, max_speed, lo_open=True),
             grasp_timeout_s=sec.number('grasp_timeout_s', 0.0, 600.0, lo_open=True),
             tension_tolerance_n=sec.number('tension_tolerance_n', 0.0, min_tension, lo_open=True),
+            tension_confirm_time_s=sec.number('tension_confirm_time_s', 0.0, 10.0),
             contact_torque_rise_nm=sec.number('contact_torque_rise_nm', 0.0, 100.0, lo_open=True),
             contact_stall_travel_m=sec.number('contact_stall_travel_m', 0.0, 0.1, lo_open=True),
             contact_stall_time_s=sec.number('contact_stall_time_s', 0.0, 60.0, lo_open=True),

@@ -836,16 +836,32 @@ class ShapeLockBehaviour(Behaviour):
 
 
 class _CableWatch:
-    """Contact detection of one finger while its cable is tensioned."""
+    """Contact detection of one finger while its cable is tensioned.
 
-    def __init__(self, t_s: float, finger: FingerObservation) -> None:
+    The drive's tension and torque are estimated from motor current, which also carries the
+    torque that accelerates the rotor: the first samples of a move can read tens of newtons
+    with the cable slack. A tension at the target or a torque rise therefore counts only once
+    it has lasted ``confirm_s`` (``behaviour.tension_confirm_time_s``) without a break.
+    """
+
+    def __init__(self, t_s: float, finger: FingerObservation, confirm_s: float) -> None:
         self.baseline_torque_nm = finger.torque_nm
         self.progress_t_s = t_s
         self.progress_travel_m = finger.travel_m
+        self.confirm_s = confirm_s
         self.done = False
         self.contact = False
         self.cause = ''
         self.moved = False
+        self._since: dict[str, float] = {}
+
+    def lasting(self, what: str, now: bool, t_s: float) -> bool:
+        """Whether condition ``what`` has held since ``confirm_s`` ago (``now``: it holds)."""
+        if not now:
+            self._since.pop(what, None)
+            return False
+        since = self._since.setdefault(what, t_s)
+        return t_s - since >= self.confirm_s - 1e-9  # sample times are floats: 1.2 - 1.1 < 0.1
 
     def update(
         self,
@@ -859,7 +875,7 @@ class _CableWatch:
         if finger.contact:
             return 'drive reported contact'
         rise = finger.torque_nm - self.baseline_torque_nm
-        if rise >= rise_nm:
+        if self.lasting('rise', rise >= rise_nm, t_s):
             return f'motor torque rose {rise * 1000.0:.1f} mN m'
         if finger.travel_m - self.progress_travel_m >= stall_travel_m:
             self.progress_t_s = t_s
@@ -921,7 +937,8 @@ class _GraspBehaviour(Behaviour):
             finger = self._finger(name)
             if finger is None:
                 return f'no reading from finger {name} drive'
-            self._watch[name] = _CableWatch(self.obs.t_s, finger)
+            self._watch[name] = _CableWatch(self.obs.t_s, finger,
+                                            defaults.tension_confirm_time_s)
             cap = self.rig.fingers[name].home_travel_m + self.max_travel_m
             self._emit(MoveCable(name, CableMode.TENSION, cap, self.target_tension_n,
                                  self.speed_m_s))
@@ -932,7 +949,9 @@ class _GraspBehaviour(Behaviour):
                 finger = self._finger(name)
                 if watch.done or finger is None:
                     continue
-                if finger.tension_n >= self.target_tension_n - defaults.tension_tolerance_n:
+                at_target = (finger.tension_n
+                             >= self.target_tension_n - defaults.tension_tolerance_n)
+                if watch.lasting('target', at_target, self.obs.t_s):
                     watch.done = True
                     watch.cause = f'target tension {self.target_tension_n:.1f} N reached'
                     watch.contact = finger.contact
