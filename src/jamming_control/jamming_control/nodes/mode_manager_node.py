@@ -183,8 +183,8 @@ class ModeManagerNode(Node):
         self.connections: dict[str, Latest] = {
             node: Latest() for node in (*self.rig.regulators, valves, turnbuckles)}
         for node, slot in self.connections.items():
-            self.create_subscription(Connection, f'{node}/connection', self._store(slot),
-                                     LATCHED_QOS)
+            self.create_subscription(Connection, f'{node}/connection',
+                                     self._store(slot, wake=True), LATCHED_QOS)
         self.valve_node, self.turnbuckle_node = valves, turnbuckles
 
         self.pressure_clients = {r: self.create_client(SetLinePressure, f'{r}/set_pressure')
@@ -218,6 +218,9 @@ class ModeManagerNode(Node):
         self.get_logger().info(f"rig '{self.rig.name}' from {path}; mode STARTING: waiting for "
                                'the drivers')
         self._stop_loop = threading.Event()
+        # Set to run a tick now instead of at the next period: a new goal or request, or a
+        # driver's connection report (a lost device goes to the safe state without waiting).
+        self._wake = threading.Event()
         self._loop = threading.Thread(target=self._control_loop, args=(control_period,),
                                       name='mode-manager-control', daemon=True)
         self._loop.start()
@@ -233,6 +236,7 @@ class ModeManagerNode(Node):
         """
         due = time.monotonic()
         while not self._stop_loop.is_set():
+            self._wake.clear()
             try:
                 self._tick()
             except Exception:
@@ -240,23 +244,27 @@ class ModeManagerNode(Node):
                     return  # shutting down: the publishers are gone
                 self.get_logger().fatal(f'control loop stopped: {traceback.format_exc()}')
                 raise
-            due += period
             now = time.monotonic()
-            if due < now - period:  # fell behind on a loaded machine: do not burst
-                due = now
-            self._stop_loop.wait(max(due - now, 0.0))
+            if now >= due:  # a scheduled tick (a woken one keeps the schedule)
+                due += period
+                if due < now - period:  # fell behind on a loaded machine: do not burst
+                    due = now
+            self._wake.wait(max(due - now, 0.0))
 
     def destroy_node(self) -> None:
         """Stop the control loop (waits up to 2 s for its tick), then destroy the node."""
         self._stop_loop.set()
+        self._wake.set()
         if self._loop.is_alive() and self._loop is not threading.current_thread():
             self._loop.join(timeout=2.0)
         super().destroy_node()
 
     # ================================================================ observations
-    def _store(self, slot: Latest) -> Any:
+    def _store(self, slot: Latest, wake: bool = False) -> Any:
         def store(msg: Any) -> None:
             slot.msg, slot.at = msg, time.monotonic()
+            if wake:
+                self._wake.set()
         return store
 
     def _on_cable(self, msg: CableState) -> None:
@@ -561,6 +569,7 @@ class ModeManagerNode(Node):
         request.feedback = feedback
         with self.lock:
             self.requests.append(request)
+        self._wake.set()
         while not request.done.wait(0.05):
             if handle.is_cancel_requested and not request.cancel:
                 with self.lock:
@@ -705,6 +714,7 @@ class ModeManagerNode(Node):
         request = Request(event=event, build=None)
         with self.lock:
             self.requests.append(request)
+        self._wake.set()
         request.done.wait(5.0)
         return request.rejected
 
