@@ -9,7 +9,8 @@
      system time of all its threads from ``/proc/<pid>/stat``, its idle rate measured just before
      subtracted), against the Writer's messages per CPU second (``time.process_time``). This is
      the rate the recorder sustains when it has a core to itself: the ratio the target (>= 50 %)
-     is about;
+     is about. The recorder's CPU per message is split by thread: the middleware's receive
+     threads (``dds.*``) against the Python executor thread (take, write);
    - end to end: messages recorded / span of their receive times. On a small machine a Python
      publisher is slower than the recorder (both share two cores), so this rate is the
      publisher's, printed next to it; it shows the recorder kept up (loss 0), not its limit.
@@ -113,6 +114,23 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
+def thread_cpu_seconds(pid: int) -> dict[str, float]:
+    """CPU time so far per thread name of process ``pid`` (threads of one name summed), s."""
+    out: dict[str, float] = {}
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        try:
+            text = (task / 'stat').read_text()
+        except OSError:
+            continue  # the thread ended
+        name = text[text.index('(') + 1:text.rindex(')')]
+        name = 'middleware (dds.*)' if name.startswith('dds.') else (
+            'Python (executor)' if name == 'recorder' else name)
+        fields = text.rsplit(')', 1)[1].split()
+        out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / os.sysconf(
+            'SC_CLK_TCK')
+    return out
+
+
 def mcap_rate(folder: Path, type_name: str, payloads: list[bytes], count: int
               ) -> tuple[float, float]:
     """mcap's Writer writing the same bytes (zstd, 1 MiB chunks) to a file: (msg/s, msg/CPU s)."""
@@ -154,6 +172,7 @@ def recorder_rate(probe: Probe, folder: Path, label: str, msg_type: Any, type_na
         probe.spin(2.0)  # the recorder's own idle cost (status, discovery, flush timers)
         idle_rate = (cpu_seconds(process.pid) - idle_cpu) / (time.monotonic() - idle_start)
         cpu_before, wall_before = cpu_seconds(process.pid), time.monotonic()
+        threads_before = thread_cpu_seconds(process.pid)
         start = time.perf_counter()
         for index in range(count):
             publisher.publish(payloads[index % len(payloads)])
@@ -161,6 +180,8 @@ def recorder_rate(probe: Probe, folder: Path, label: str, msg_type: Any, type_na
         probe.spin(3.0 if label == 'small' else 5.0)  # let the recorder drain its queue
         busy_cpu = (cpu_seconds(process.pid) - cpu_before
                     - idle_rate * (time.monotonic() - wall_before))
+        threads = {name: cpu - threads_before.get(name, 0.0)
+                   for name, cpu in thread_cpu_seconds(process.pid).items()}
         process.signal(2)  # SIGINT: a clean finish
         process.process.wait(60)
         probe.node.destroy_publisher(publisher)
@@ -175,6 +196,8 @@ def recorder_rate(probe: Probe, folder: Path, label: str, msg_type: Any, type_na
     return {'recorded': recorded, 'rate': (recorded - 1) / span if span else 0.0,
             'capacity': recorded / busy_cpu if busy_cpu > 0 else float('nan'),
             'busy_cpu': busy_cpu, 'idle_cpu_rate': idle_rate,
+            'per_message_us': {name: 1e6 * cpu / max(recorded, 1)
+                               for name, cpu in sorted(threads.items()) if cpu > 0.0},
             'publish_rate': publish_rate, 'lost': count - recorded}
 
 
@@ -247,6 +270,10 @@ def main() -> int:
                   f'CPU s for {result["recorded"]:.0f} messages, idle '
                   f'{result["idle_cpu_rate"]:.1%} of a core subtracted), mcap Writer '
                   f'{limit_cpu:9.0f} msg/CPU s: ratio {ratio:6.1%} (target >= 50%)')
+            split = ', '.join(f'{name} {us:.1f}' for name, us in
+                              result['per_message_us'].items())
+            print(f'   {"":5}  {"":8}  recorder CPU per message by thread [us]: {split}; the '
+                  f'Writer alone: {1e6 / limit_cpu:.1f}')
             print(f'   {"":5}  {"":8}  end to end {result["rate"]:9.0f} msg/s '
                   f'({result["rate"] * size / 1e6:7.1f} MB/s) against the Writer\'s '
                   f'{limit:9.0f} msg/s ({result["rate"] / limit:6.1%}), bounded by the '

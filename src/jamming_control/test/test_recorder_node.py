@@ -447,3 +447,44 @@ def test_sigterm_finishes_the_bag_as_cleanly_as_sigint(
     assert [pressure_fields(item[2]) for item in
             decoded(tmp_path / 'term' / 'term_0.mcap')['/term/pressure']] == [
         pressure_fields(message) for message in sent]
+
+
+def test_messages_lost_in_an_overflowing_queue_are_counted_as_drops_and_named_at_stop(
+        start_recorder: Callable[..., Any], ros_probe: Any, tmp_path: Path) -> None:
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import FluidPressure
+    from std_srvs.srv import Trigger
+
+    node = 'recorder_drops'
+    start_recorder(node, 'autostart:=true', f'output_root:={tmp_path}', 'bag_name:=burst',
+                   "topics:=['/rec/burst']", 'queue_depth:=1')
+    status = Status(ros_probe, node)
+    publisher = ros_probe.node.create_publisher(
+        FluidPressure, '/rec/burst', QoSProfile(depth=5000,
+                                                 reliability=ReliabilityPolicy.RELIABLE))
+    wait_subscribed(ros_probe, publisher)
+    publisher.publish(pressure(0))
+    status.wait_count('/rec/burst', 1)
+    published = 3001
+    for index in range(1, published):  # a burst into a subscription that keeps 1 message
+        publisher.publish(pressure(index))
+
+    def accounted() -> bool:
+        topic = status.last().get('topics', {}).get('/rec/burst', {})
+        return int(topic.get('messages', 0)) + int(topic.get('lost', 0)) >= published
+
+    ros_probe.wait_until(accounted, 20.0)
+    last = status.last()
+    recorded, dropped = last['topics']['/rec/burst']['messages'], last['drops']
+    assert (recorded + dropped, dropped > 0) == (published, True), last
+    stopped = ros_probe.call(Trigger, f'/{node}/stop', Trigger.Request())
+    assert stopped.success, stopped.message
+    assert stopped.message.endswith(
+        f'; {dropped} message(s) dropped (/rec/burst: {dropped})'), stopped.message
+    # The bag holds exactly the messages counted, in order, ending with the last one sent.
+    messages = decoded(tmp_path / 'burst' / 'burst_0.mcap')['/rec/burst']
+    values = [ros_msg.fluid_pressure for _channel, _message, ros_msg in messages]
+    assert len(values) == recorded
+    assert values == sorted(values, reverse=True)  # 101325 - 250.5 i falls with i
+    assert values[0] == 101325.0
+    assert values[-1] == 101325.0 - 250.5 * (published - 1)

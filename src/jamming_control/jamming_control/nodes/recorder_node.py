@@ -530,12 +530,22 @@ class RecorderNode(Node):
         session, summary = self._end_session()
         described = (f'{summary.message_count} messages on {len(session.topics)} topic(s) in '
                      f'{len(summary.files)} file(s), {summary.path}')
+        dropped = {name: topic.lost + topic.gaps + topic.failed
+                   for name, topic in sorted(session.topics.items())
+                   if topic.lost + topic.gaps + topic.failed}
+        if dropped:
+            described += (f'; {sum(dropped.values())} message(s) dropped ('
+                          + ', '.join(f'{name}: {count}' for name, count in dropped.items())
+                          + ')')
         if not summary.complete:
             self._error = f'the bag is incomplete: {summary.problem}'
             self._safe_logger().error(f'stopped: {described}; {self._error}')
             self.publish_status()
             return False, f'stopped: {described}; {self._error}'
-        self._safe_logger().info(f'stopped: {described}')
+        if dropped:
+            self._safe_logger().warning(f'stopped: {described}')
+        else:
+            self._safe_logger().info(f'stopped: {described}')
         self.publish_status()
         return True, f'stopped: {described}'
 
