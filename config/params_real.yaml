@@ -38,7 +38,7 @@ pressure_regulator:
 valves:
   ros__parameters:
     autostart: false
-    poll_rate_hz: 10.0
+    poll_rate_hz: 20.0
     watchdog_timeout_s: 1.0
     heartbeat_topic: jamming/heartbeat
     device_name: valve_board

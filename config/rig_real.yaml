@@ -31,7 +31,7 @@ valve_board:                          # Numato USB relay board driving every val
   port: /dev/serial/by-id/usb-Numato_Systems_Pvt._Ltd._Numato_Lab_8_Channel_USB_Relay_Module-if00  # port
   baud: 115200                        # nominal baud rate of the USB CDC port, bit/s
   channels: 8                         # relay channels on the board
-  poll_rate_hz: 10.0                  # read-back sweep rate, Hz
+  poll_rate_hz: 20.0                  # read-back and chamber-sensor sweep rate, Hz
   command_timeout_s: 0.2              # reply timeout of one command, s
 
 lines:                                # pneumatic lines: two NC valves each (inlet, exhaust)

@@ -30,7 +30,7 @@ valve_board:                          # Numato USB relay board driving every val
   port: valve_board                   # serial port: run_dir/valve_board
   baud: 115200                        # nominal baud rate of the USB CDC port, bit/s
   channels: 8                         # relay channels on the board
-  poll_rate_hz: 10.0                  # read-back sweep rate, Hz
+  poll_rate_hz: 20.0                  # read-back and chamber-sensor sweep rate, Hz
   command_timeout_s: 0.2              # reply timeout of one command, s
 
 lines:                                # pneumatic lines: two NC valves each (inlet, exhaust)

@@ -245,8 +245,11 @@ def test_a_shape_lock_above_the_pressure_limit_is_refused() -> None:
 def run_pinch_to_tension(pinch: PinchBehaviour) -> Step:
     s = pinch.step(obs(0.0))
     assert s.phase == 'jam'
+    # The drives are armed during the pump-down, holding the cables where they are (home).
     assert s.commands == (SetPressure('vacuum_regulator', -85000.0),
-                          SetValve('finger_left', P), SetValve('finger_right', P))
+                          SetValve('finger_left', P), SetValve('finger_right', P),
+                          MoveCable('left', CableMode.TRAVEL, 0.0, 0.0, 0.005),
+                          MoveCable('right', CableMode.TRAVEL, 0.0, 0.0, 0.005))
     s = pinch.step(jammed_fingers(1.0, {'left': (0.0, 0.2, 0.001, False),
                                         'right': (0.0, 0.2, 0.001, False)}))
     assert s.phase == 'tension'
@@ -726,9 +729,10 @@ def test_a_command_the_interlock_refuses_is_never_emitted_and_the_behaviour_hold
     slow = dataclasses.replace(RIG, safety=dataclasses.replace(RIG.safety,
                                                                max_cable_speed_m_s=0.001))
     pinch = PinchBehaviour(slow)
-    pinch.step(obs(0.0))
-    s = pinch.step(jammed_fingers(1.0))
-    assert not any(isinstance(c, MoveCable) for c in s.commands)
+    # The first step already streams cable targets (the drives are armed during the pump-down):
+    # refused there, none of that step's commands goes out, not even the vacuum setpoint.
+    s = pinch.step(obs(0.0))
+    assert not any(isinstance(c, MoveCable | SetPressure) for c in s.commands)
     assert s.commands == (StopCable('left'), StopCable('right'),
                           SetValve('finger_left', H), SetValve('finger_right', H))
     assert s.outcome is not None

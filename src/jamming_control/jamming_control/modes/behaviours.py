@@ -1045,6 +1045,7 @@ class PinchBehaviour(_GraspBehaviour):
         defaults = self.rig.behaviour
         self._enter('jam')
         self._pump(lines, self.vacuum_pa)
+        self._hold_cables_where_they_are()
         while not self._reached(lines, self.vacuum_pa, defaults.jam_tolerance_pa):
             if self._elapsed >= self.timeout_s:
                 return self._failure(self._pressure_timeout(
@@ -1066,6 +1067,22 @@ class PinchBehaviour(_GraspBehaviour):
             return self._failure(why, hold=True)
         self._enter('hold')
         return self._grasp_outcome(holds)
+
+
+    def _hold_cables_where_they_are(self) -> None:
+        """Arm the drives during the pump-down: a travel target where each cable is now.
+
+        An idle ODrive arms only on a heartbeat that confirms closed loop (one per drive, up to
+        100 ms each, one drive after the other); done while the fingers pump down, the tension
+        phase starts at once. Nothing moves: the target is the present travel (within limits).
+        """
+        for name in self.finger_names:
+            finger = self._finger(name)
+            if finger is None:
+                continue  # no reading yet: the tension phase arms it (or reports it missing)
+            low, high = self.rig.fingers[name].travel_limits_m
+            self._emit(MoveCable(name, CableMode.TRAVEL, min(max(finger.travel_m, low), high),
+                                 0.0, self.speed_m_s))
 
 
 class WrapBehaviour(_GraspBehaviour):
