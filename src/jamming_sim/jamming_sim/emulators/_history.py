@@ -11,8 +11,10 @@ from typing import TypeVar
 
 T = TypeVar('T')
 
-#: Entries every history keeps at least (about a minute of the busiest, the ODrive's frames).
-KEEP = 20_000
+#: Entries every history keeps at least: 20-35 s of the soak's traffic on the busiest (the Numato
+#: board's ~100 commands/s, the ODrive's ~60 targets/s). At 20 000 a 15-minute soak ended before
+#: the lists were full, which read as 5.5 MiB of RSS growth; at 2 000 they fill within a minute.
+KEEP = 2_000
 
 
 def append_bounded(history: list[T], item: T, keep: int = KEEP) -> None:
