@@ -144,8 +144,23 @@ class Topic:
                 self._arrived.wait(min(remaining, 0.1))
 
     def fresh(self, timeout: float = 5.0) -> Any:
-        """The first message arriving after this call."""
-        return self.wait_for(lambda _msg: True, timeout, what='a fresh message')[1]
+        """The first message published after this call.
+
+        Published, not arrived: on a loaded machine this process's executor can run ~0.25 s
+        behind, so a message arriving now may be old. A message with a header counts once its
+        stamp (the nodes stamp with the wall clock; the sim without ``publish_clock``) is at or
+        after the call; one without a header, once it arrives after the call.
+        """
+        called_ns = time.time_ns()
+
+        def published_after(msg: Any) -> bool:
+            header = getattr(msg, 'header', None)
+            if header is None:
+                return True
+            return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec >= called_ns
+
+        return self.wait_for(published_after, timeout, what='a message published after the '
+                                                            'call')[1]
 
     def latest(self) -> Any:
         with self._arrived:

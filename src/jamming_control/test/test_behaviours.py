@@ -238,6 +238,18 @@ def test_a_shape_lock_above_the_pressure_limit_is_refused() -> None:
         ShapeLockBehaviour(RIG, actuator_pressure_pa=40000.0)
 
 
+def test_a_shape_lock_with_a_vacuum_too_weak_to_jam_is_refused() -> None:
+    # -1 Pa used to be accepted and reported LOCKED, with nothing jammed (-60 kPa threshold).
+    with pytest.raises(LimitError, match=re.escape(
+            'vacuum_pa -0.0 kPa does not jam the structure (jammed means at most -60.0 kPa): '
+            'a shape lock needs a vacuum that jams')):
+        ShapeLockBehaviour(RIG, vacuum_pa=-1.0)
+    with pytest.raises(LimitError, match=re.escape('vacuum_pa -59.0 kPa does not jam')):
+        ShapeLockBehaviour(RIG, vacuum_pa=-59000.0)
+    assert ShapeLockBehaviour(RIG, vacuum_pa=-60000.0).vacuum_pa == -60000.0
+    assert ShapeLockBehaviour(RIG, unlock=True, vacuum_pa=-1.0).unlock  # unlock ignores it
+
+
 # ------------------------------------------------------------------------------------------
 # Pinch
 

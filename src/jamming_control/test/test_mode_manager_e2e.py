@@ -112,8 +112,23 @@ class Topic:
                 self._arrived.wait(min(remaining, 0.1))
 
     def fresh(self, timeout: float = 5.0) -> Any:
-        """The first message arriving after this call."""
-        return self.wait_for(lambda _msg: True, timeout, what='a fresh message')[1]
+        """The first message published after this call.
+
+        Published, not arrived: on a loaded machine this process's executor can run ~0.25 s
+        behind, so a message arriving now may be old. A message with a header counts once its
+        stamp (the nodes stamp with the wall clock; the sim without ``publish_clock``) is at or
+        after the call; one without a header, once it arrives after the call.
+        """
+        called_ns = time.time_ns()
+
+        def published_after(msg: Any) -> bool:
+            header = getattr(msg, 'header', None)
+            if header is None:
+                return True
+            return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec >= called_ns
+
+        return self.wait_for(published_after, timeout, what='a message published after the '
+                                                            'call')[1]
 
     def last_before(self, stamp: float) -> tuple[float, Any] | None:
         with self._arrived:
@@ -353,34 +368,42 @@ def test_a_shape_lock_at_16_kpa_and_85_kpa_keeps_the_shape_and_unlocking_lets_it
 
 def test_a_shape_lock_without_vacuum_does_not_keep_the_shape(rig: Stack) -> None:
     from jamming_interfaces.action import ShapeLock
+    from jamming_interfaces.msg import LineState
+    from jamming_interfaces.srv import SetLinePressure, SetValveState
 
-    # Regulators at 0 Pa first: a release zeroes them (an unlock leaves the vacuum regulator at
-    # its last setpoint, whose outlet the lock line would sample when its inlet opens).
-    status, result, _ = rig.release()
-    assert status == STATUS_SUCCEEDED, result.message
-    # The release may end before the regulators acknowledged their 0 Pa (lines already vented).
-    rig.regulators['vacuum_regulator'].wait_for(lambda m: m.setpoint_pa == 0.0, 2.0,
-                                                what='setpoint 0 Pa')
-    # A "vacuum" of 1 Pa: below the regulator's resolution (0.01 psi = 69 Pa), so none is
-    # applied; the laminate never jams and the elastomer springs back as the actuator vents.
-    started = time.monotonic()
+    # A lock goal with a vacuum that does not jam is refused before anything moves.
     status, result, _ = rig.goal('shape_lock', ShapeLock.Goal(
         actuator_pressure_pa=LOCK_ACTUATOR_PA, vacuum_pa=-1.0))
-    print(f'shape lock without vacuum: {result.message}; R^2 {result.shape_retention_r2:.4f}')
-    bent = max(abs(m.actuator_bend_angle_rad) for t, m in rig.truth.history if t >= started)
-    assert bent > math.radians(60.0)  # it was bent while pressurized
-    truth = rig.truth.fresh()
-    gauge = rig.gauge(truth)
-    assert abs(gauge['lock']) <= 500.0
-    assert abs(gauge['actuator']) <= NEAR_AMBIENT_PA
-    assert truth.shape_retention_r2 < 0.5
-    assert result.shape_retention_r2 < 0.5  # the result reports it too
-    # The last kPa of the actuator vents within seconds and nothing holds the bend.
-    rig.truth.wait_for(lambda t: abs(t.actuator_bend_angle_rad) < STRAIGHT_RAD, 5.0,
+    assert status == STATUS_ABORTED
+    assert result.message == ('vacuum_pa -0.0 kPa does not jam the structure (jammed means at '
+                              'most -60.0 kPa): a shape lock needs a vacuum that jams')
+    # So the lock sequence runs by hand, through the direct services, with the jamming step
+    # left out: pressurize the actuator to 16 kPa, let it bend, vent it. Nothing jams the
+    # laminate, and the elastomer springs back as the actuator vents.
+    started = time.monotonic()
+    for srv_type, name, request in (
+            (SetLinePressure, 'set_line_pressure',
+             SetLinePressure.Request(line='actuator', setpoint_pa=LOCK_ACTUATOR_PA)),
+            (SetValveState, 'set_line_valve',
+             SetValveState.Request(line='actuator', state=LineState.VALVE_PRESSURIZE))):
+        response = rig.call(srv_type, name, request)
+        assert response.accepted, response.message
+    rig.truth.wait_for(lambda t: abs(t.actuator_bend_angle_rad) > math.radians(60.0), 15.0,
+                       since=started, what='the actuator bent by the 16 kPa')
+    time.sleep(1.0)  # the lock's settle time
+    for srv_type, name, request in (
+            (SetValveState, 'set_line_valve',
+             SetValveState.Request(line='actuator', state=LineState.VALVE_VENT)),
+            (SetLinePressure, 'set_line_pressure',
+             SetLinePressure.Request(line='actuator', setpoint_pa=0.0))):
+        response = rig.call(srv_type, name, request)
+        assert response.accepted, response.message
+    rig.truth.wait_for(lambda t: abs(t.actuator_bend_angle_rad) < STRAIGHT_RAD, 10.0,
                        what='the actuator straight again')
-    if status == STATUS_SUCCEEDED and rig.mode() == 'LOCKED':
-        status, result, _ = rig.goal('shape_lock', ShapeLock.Goal(unlock=True))
-        assert status == STATUS_SUCCEEDED, result.message
+    truth = rig.truth.fresh()
+    print(f'shape lock without vacuum (by hand): R^2 {truth.shape_retention_r2:.4f}')
+    assert abs(rig.gauge(truth)['lock']) <= NEAR_AMBIENT_PA
+    assert truth.shape_retention_r2 < 0.5
 
 
 # ------------------------------------------------------------------------------- grasps

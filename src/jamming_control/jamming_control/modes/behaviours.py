@@ -766,6 +766,11 @@ class ShapeLockBehaviour(Behaviour):
         self.vacuum_pa = _vacuum_for_lines(
             rig, (lock.jamming_line,),
             _or_default(vacuum_pa, defaults.lock_vacuum_pa, 'vacuum_pa'), 'vacuum_pa')
+        threshold = defaults.jammed_threshold_pa
+        if not unlock and self.vacuum_pa > threshold:
+            raise LimitError(f'vacuum_pa {_kpa(self.vacuum_pa)} does not jam the structure '
+                             f'(jammed means at most {_kpa(threshold)}): a shape lock needs a '
+                             'vacuum that jams')
         settle = _or_default(settle_time_s, defaults.lock_settle_time_s, 'settle_time_s')
         if settle < 0.0:
             raise LimitError(f'settle_time_s must not be negative, got {settle:g} s')
