@@ -109,7 +109,7 @@ class Topic:
     """A standing subscription: every message with its arrival time (steady clock, s)."""
 
     def __init__(self, node: Any, msg_type: Any, name: str, qos: Any,
-                 keep: int = 4000) -> None:
+                 keep: int = 5000) -> None:
         self.name = name
         self.history: deque[tuple[float, Any]] = deque(maxlen=keep)
         self._arrived = threading.Condition()
@@ -165,6 +165,12 @@ class Topic:
     def latest(self) -> Any:
         with self._arrived:
             return self.history[-1][1] if self.history else None
+
+    def last_before(self, stamp: float) -> tuple[float, Any] | None:
+        """The last (arrival, message) that arrived before ``stamp`` (steady clock), if any."""
+        with self._arrived:
+            earlier = [(t, m) for t, m in self.history if t < stamp]
+        return earlier[-1] if earlier else None
 
 
 def _locked_action_client_type() -> Any:

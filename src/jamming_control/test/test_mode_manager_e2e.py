@@ -32,12 +32,12 @@ import re
 import signal
 import threading
 import time
-from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
+from system_stack import Topic
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -75,65 +75,6 @@ def _wait(future: Any, timeout: float, what: str) -> Any:
             raise AssertionError(f'{what}: no answer within {timeout:.0f} s')
         time.sleep(0.01)
     return future.result()
-
-
-class Topic:
-    """A standing subscription: every message with its arrival time (steady clock, s)."""
-
-    def __init__(self, node: Any, msg_type: Any, name: str, qos: Any) -> None:
-        self.name = name
-        self.history: deque[tuple[float, Any]] = deque(maxlen=5000)
-        self._arrived = threading.Condition()
-        node.create_subscription(msg_type, name, self._store, qos)
-
-    def _store(self, msg: Any) -> None:
-        with self._arrived:
-            self.history.append((time.monotonic(), msg))
-            self._arrived.notify_all()
-
-    def wait_for(self, predicate: Callable[[Any], bool], timeout: float,
-                 since: float | None = None, what: str = '') -> tuple[float, Any]:
-        """The first message arriving at or after ``since`` (default: now) that passes."""
-        start = time.monotonic() if since is None else since
-        deadline = time.monotonic() + timeout
-        checked = 0.0
-        with self._arrived:
-            while True:
-                for stamp, msg in list(self.history):
-                    if stamp >= start and stamp > checked - 1e-9 and predicate(msg):
-                        return stamp, msg
-                if self.history:
-                    checked = self.history[-1][0] + 1e-9
-                remaining = deadline - time.monotonic()
-                if remaining <= 0.0:
-                    last = self.history[-1][1] if self.history else None
-                    raise AssertionError(f'{self.name}: {what or "condition"} not seen within '
-                                         f'{timeout:.1f} s; last message: {last}')
-                self._arrived.wait(min(remaining, 0.1))
-
-    def fresh(self, timeout: float = 5.0) -> Any:
-        """The first message published after this call.
-
-        Published, not arrived: on a loaded machine this process's executor can run ~0.25 s
-        behind, so a message arriving now may be old. A message with a header counts once its
-        stamp (the nodes stamp with the wall clock; the sim without ``publish_clock``) is at or
-        after the call; one without a header, once it arrives after the call.
-        """
-        called_ns = time.time_ns()
-
-        def published_after(msg: Any) -> bool:
-            header = getattr(msg, 'header', None)
-            if header is None:
-                return True
-            return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec >= called_ns
-
-        return self.wait_for(published_after, timeout, what='a message published after the '
-                                                            'call')[1]
-
-    def last_before(self, stamp: float) -> tuple[float, Any] | None:
-        with self._arrived:
-            earlier = [(t, m) for t, m in self.history if t < stamp]
-        return earlier[-1] if earlier else None
 
 
 class Stack:
