@@ -71,6 +71,21 @@ def test_the_first_message_waits_for_its_gap_from_the_bag_start() -> None:
     assert step == Step('wait', wait_ns=40 * MS)
 
 
+def test_the_clock_between_messages_stays_below_a_message_that_is_late() -> None:
+    clock = ManualClock()
+    scheduler = make(bag(('/a', 0), ('/a', 40)), clock)
+    assert scheduler.poll().kind == 'message'  # /a@0
+    assert scheduler.poll() == Step('wait', wait_ns=40 * MS)
+    clock.advance(30 * MS)
+    assert scheduler.clock_ns() == scheduler.position_ns() == BAG_START + 30 * MS
+    # The player is 5 ms late: the position passed /a@40, which is not out yet.
+    clock.advance(15 * MS)
+    assert scheduler.position_ns() == BAG_START + 45 * MS
+    assert scheduler.clock_ns() == BAG_START + 40 * MS - 1
+    assert scheduler.poll().kind == 'message'  # /a@40, with its clock at exactly 40 ms
+    assert scheduler.clock_ns() == BAG_START + 45 * MS  # nothing pending any more
+
+
 def test_start_offset_skips_earlier_messages_and_duration_ends_inclusively() -> None:
     clock = ManualClock()
     scheduler = make(bag(('/a', 0), ('/a', 100), ('/a', 200), ('/a', 300), ('/a', 400)), clock,

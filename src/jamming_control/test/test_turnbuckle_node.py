@@ -87,9 +87,15 @@ def test_a_travel_move_turns_the_motor_by_travel_over_lead_times_gearing(
     # ... and the drive then settles on the target.
     assert ros_probe.wait_until(lambda: abs(drives.axis(0).pos - 50.0) < 0.05, 5.0)
     assert drives.axis(1).pos == pytest.approx(0.0, abs=0.01)
-    assert ros_probe.wait_until(lambda: bool(joints), 5.0)
-    left = dict(zip(joints[-1].name, joints[-1].position, strict=True))['left_turnbuckle']
-    assert left == pytest.approx(5 * 2 * math.pi, abs=0.4)  # 5 turnbuckle revolutions in rad
+
+    def left_rad() -> float:
+        return float(dict(zip(joints[-1].name, joints[-1].position, strict=True))[
+            'left_turnbuckle'])
+
+    # The joint state published after the settle (the last one heard may be older, from the
+    # overshoot: 31.92 rad was seen in a clean-clone run) shows 5 turnbuckle revolutions in rad.
+    ros_probe.wait_until(lambda: abs(left_rad() - 5 * 2 * math.pi) <= 0.4, 5.0)
+    assert left_rad() == pytest.approx(5 * 2 * math.pi, abs=0.4)
 
 
 def test_a_travel_target_beyond_the_limit_is_refused_before_any_frame(

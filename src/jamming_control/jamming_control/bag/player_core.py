@@ -275,6 +275,21 @@ class Scheduler:
                 return None
             return self._position(self._clock.now_ns())
 
+    def clock_ns(self) -> int | None:
+        """:meth:`position_ns`, kept below the next message that is not published yet.
+
+        What ``/clock`` shows between messages: when the player runs late, the position can
+        pass the next message's time before that message goes out, and a clock published then
+        would make the message's own clock (at exactly its log time) go backwards. Thread-safe.
+        """
+        with self._lock:
+            if self._bag_start is None:
+                return None
+            position = self._position(self._clock.now_ns())
+            if self._pending is not None and not self._finished:
+                position = min(position, self._pending.log_time_ns - 1)
+            return position
+
     def denied_topics(self, topic_types: Mapping[str, str]) -> dict[str, str]:
         """Which of ``topic_types`` (topic -> type) the safety filter keeps off, and why."""
         result = {}

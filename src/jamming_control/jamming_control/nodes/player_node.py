@@ -227,7 +227,7 @@ class PlayerNode(Node):
                 if self._clock_pub is not None and step.kind == 'wait':
                     now = time.monotonic()
                     if now >= next_clock:
-                        position = self.scheduler.position_ns()
+                        position = self.scheduler.clock_ns()
                         if position is not None:
                             with self._publish_lock:
                                 self._publish_clock(position)
