@@ -81,8 +81,9 @@ class Stack:
     """The brought-up session, a RosClient, standing subscriptions and action clients."""
 
     def __init__(self, session: Any, ros: Any) -> None:
+        # The product's client: rclpy 7.1's ActionClient can drop a goal response (#1123).
+        from jamming_control.cli.ros_client import RaceFreeActionClient as ActionClient
         from jamming_control.nodes.driver_base import LATCHED_QOS
-        from rclpy.action import ActionClient
         from std_msgs.msg import Header
 
         from jamming_interfaces.action import Grasp, Jam, Release, ShapeLock

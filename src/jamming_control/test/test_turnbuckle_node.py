@@ -18,6 +18,18 @@ LEAD_M = 0.001       # 1 mm of cable per turnbuckle revolution
 GEAR = 10.0          # motor revolutions per turnbuckle revolution
 
 
+
+def wait_active(probe: Any) -> None:
+    """Wait for the node's first CONNECTED report: it is active (goals before that are refused)."""
+    from jamming_control.nodes.driver_base import LATCHED_QOS
+
+    from jamming_interfaces.msg import Connection
+
+    reports = probe.collect(Connection, f'/{NODE}/connection', LATCHED_QOS)
+    assert probe.wait_until(
+        lambda: any(r.state == Connection.STATE_CONNECTED for r in reports), 15.0), (
+        f'{NODE} never reported CONNECTED: {[r.state for r in reports]}')
+
 @pytest.fixture
 def bus() -> Iterator[tuple[ODriveEmulator, PtyServer]]:
     drives = ODriveEmulator([0, 1])
@@ -46,11 +58,13 @@ def turnbuckles(bus: tuple[ODriveEmulator, PtyServer], ros_run: Callable[..., An
                  '-p', f'fingers.{name}.current_limit_a:=10.0']
     process = ros_run('jamming_control', 'turnbuckle_node', *args, name=NODE)
     ros_probe.wait_for_node(NODE, process=process)
+    wait_active(ros_probe)
     return process
 
 
 def move(probe: Any, finger: str, travel_m: float, timeout: float = 15.0) -> Any:
-    from rclpy.action import ActionClient
+    # The product's client: rclpy 7.1's ActionClient can drop a goal response (#1123).
+    from jamming_control.cli.ros_client import RaceFreeActionClient as ActionClient
 
     from jamming_interfaces.action import MoveCable
 

@@ -25,6 +25,18 @@ IDLE, CLOSED_LOOP = 1, 8
 ESTOP_CMD = 0x02
 
 
+
+def wait_active(probe: Any) -> None:
+    """Wait for the node's first CONNECTED report: it is active (goals before that are refused)."""
+    from jamming_control.nodes.driver_base import LATCHED_QOS
+
+    from jamming_interfaces.msg import Connection
+
+    reports = probe.collect(Connection, f'/{NODE}/connection', LATCHED_QOS)
+    assert probe.wait_until(
+        lambda: any(r.state == Connection.STATE_CONNECTED for r in reports), 15.0), (
+        f'{NODE} never reported CONNECTED: {[r.state for r in reports]}')
+
 @pytest.fixture
 def bus(tmp_path: Path) -> Iterator[tuple[ODriveEmulator, PtyServer]]:
     drives = ODriveEmulator([0, 1])
@@ -53,6 +65,7 @@ def turnbuckles(bus: tuple[ODriveEmulator, PtyServer], ros_run: Callable[..., An
                  '-p', f'fingers.{name}.current_limit_a:=10.0']
     process = ros_run('jamming_control', 'turnbuckle_node', *args, name=NODE)
     ros_probe.wait_for_node(NODE, process=process)
+    wait_active(ros_probe)
     return process
 
 
@@ -73,7 +86,8 @@ def trigger(probe: Any, service: str) -> Any:
 
 
 def move(probe: Any, finger: str, travel_m: float, timeout: float = 10.0) -> Any:
-    from rclpy.action import ActionClient
+    # The product's client: rclpy 7.1's ActionClient can drop a goal response (#1123).
+    from jamming_control.cli.ros_client import RaceFreeActionClient as ActionClient
 
     from jamming_interfaces.action import MoveCable
 
@@ -130,7 +144,8 @@ def test_estop_sends_estop_to_every_axis_and_both_drop_out_of_closed_loop(
 def test_an_axis_error_mid_move_aborts_the_move_and_is_reported_as_a_fault_until_cleared(
         bus: tuple[ODriveEmulator, PtyServer], turnbuckles: Any, ros_probe: Any,
         connections: list[Any]) -> None:
-    from rclpy.action import ActionClient
+    # The product's client: rclpy 7.1's ActionClient can drop a goal response (#1123).
+    from jamming_control.cli.ros_client import RaceFreeActionClient as ActionClient
 
     from jamming_interfaces.action import MoveCable
     from jamming_interfaces.msg import CableState, Connection

@@ -62,7 +62,8 @@ def test_a_vacuum_set_through_the_regulator_node_shows_in_the_ground_truth(
 
 def test_a_cable_travel_through_the_turnbuckle_node_bends_the_finger(
         sim_rig: Path, ros_run: Callable[..., Any], ros_probe: Any) -> None:
-    from rclpy.action import ActionClient
+    # The product's client: rclpy 7.1's ActionClient can drop a goal response (#1123).
+    from jamming_control.cli.ros_client import RaceFreeActionClient as ActionClient
 
     from jamming_interfaces.action import MoveCable
     from jamming_interfaces.msg import CableState, Connection, FingerShape
