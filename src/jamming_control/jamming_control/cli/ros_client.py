@@ -107,14 +107,28 @@ class RosClient:
         self.node = Node(f'{name}_{os.getpid()}', context=self.context)
         self.executor = MultiThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        # One client per service or action for the client's life: destroying one after each
+        # call, while the executor thread waits on it, made rclpy raise in that thread.
+        self._service_clients: dict[tuple[Any, str], Any] = {}
+        self._action_clients: dict[tuple[Any, str], RaceFreeActionClient] = {}
+        self._closing = threading.Event()
         self._thread = threading.Thread(target=self._spin, name='jamming-cli-spin', daemon=True)
         self._thread.start()
 
     def _spin(self) -> None:
-        try:
-            self.executor.spin()
-        except Exception:
-            return
+        """Spin until :meth:`close`, whatever one wait or callback raises.
+
+        rclpy raises in the executor thread when an entity is destroyed while the executor waits
+        on it ("cannot use Destroyable because destruction was requested", e.g. a subscription
+        of :meth:`messages`). Ending the thread there lost every later callback: a demo waited
+        5 s for ground-truth messages that kept arriving.
+        """
+        while not self._closing.is_set() and self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.1)
+            except Exception:  # any error of one wait: see the docstring
+                if self._closing.is_set() or not self.context.ok():
+                    return
 
     def __enter__(self) -> RosClient:
         return self
@@ -124,6 +138,8 @@ class RosClient:
 
     def close(self) -> None:
         """Stop spinning and shut the context down (idempotent)."""
+        self._closing.set()
+        self._thread.join(timeout=2.0)
         self.executor.shutdown(timeout_sec=1.0)
         # rclpy's MultiThreadedExecutor.shutdown leaves its worker pool running until the
         # executor is garbage-collected: stop it now (a private attribute of rclpy 7.1).
@@ -137,46 +153,48 @@ class RosClient:
     # ---------------------------------------------------------------- services
     def call(self, srv_type: Any, name: str, request: Any, timeout: float = 10.0) -> Any:
         """Call a service; raise StackUnreachableError when it is absent or silent."""
-        client = self.node.create_client(srv_type, name)
-        try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise StackUnreachableError(f'service {name} is not available (is the stack '
-                                            'up? try: jamming up)')
-            future = client.call_async(request)
-            deadline = time.monotonic() + timeout
-            while not future.done():
-                if time.monotonic() > deadline:
-                    raise StackUnreachableError(f'service {name} did not answer in {timeout} s')
-                time.sleep(0.01)
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
+        key = (srv_type, name)
+        client = self._service_clients.get(key)
+        if client is None:
+            client = self._service_clients[key] = self.node.create_client(srv_type, name)
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise StackUnreachableError(f'service {name} is not available (is the stack '
+                                        'up? try: jamming up)')
+        future = client.call_async(request)
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                client.remove_pending_request(future)
+                raise StackUnreachableError(f'service {name} did not answer in {timeout} s')
+            time.sleep(0.01)
+        return future.result()
 
     # ---------------------------------------------------------------- actions
     def send_goal(self, action_type: Any, name: str, goal: Any,
                   on_feedback: Callable[[Any], None] | None = None,
                   timeout: float = 600.0) -> Any:
         """Send a goal and wait for its result; Ctrl-C cancels it (raises GoalCancelled)."""
-        client = RaceFreeActionClient(self.node, action_type, name)
+        key = (action_type, name)
+        client = self._action_clients.get(key)
+        if client is None:
+            client = self._action_clients[key] = RaceFreeActionClient(self.node, action_type,
+                                                                      name)
+        if not client.wait_for_server(timeout_sec=10.0):
+            raise StackUnreachableError(f'action {name} is not available (is the stack '
+                                        'up? try: jamming up)')
+        callback = (lambda fb: on_feedback(fb.feedback)) if on_feedback else None
+        sent = client.send_goal_async(goal, feedback_callback=callback)
+        handle = self._wait(sent, 10.0, f'action {name} did not accept the goal')
+        if not handle.accepted:
+            raise JammingControlError(f'action {name} rejected the goal')
+        result_future = handle.get_result_async()
         try:
-            if not client.wait_for_server(timeout_sec=10.0):
-                raise StackUnreachableError(f'action {name} is not available (is the stack '
-                                            'up? try: jamming up)')
-            callback = (lambda fb: on_feedback(fb.feedback)) if on_feedback else None
-            sent = client.send_goal_async(goal, feedback_callback=callback)
-            handle = self._wait(sent, 10.0, f'action {name} did not accept the goal')
-            if not handle.accepted:
-                raise JammingControlError(f'action {name} rejected the goal')
-            result_future = handle.get_result_async()
-            try:
-                return self._wait(result_future, timeout, f'action {name} timed out').result
-            except KeyboardInterrupt:
-                handle.cancel_goal_async()
-                result = self._wait(result_future, 30.0, f'action {name} did not end after '
-                                    'the cancel').result
-                raise GoalCancelled(result) from None
-        finally:
-            client.destroy()
+            return self._wait(result_future, timeout, f'action {name} timed out').result
+        except KeyboardInterrupt:
+            handle.cancel_goal_async()
+            result = self._wait(result_future, 30.0, f'action {name} did not end after '
+                                'the cancel').result
+            raise GoalCancelled(result) from None
 
     @staticmethod
     def _wait(future: Any, timeout: float, message: str) -> Any:
