@@ -127,7 +127,9 @@ def test_the_watchdog_takes_the_lines_to_their_safe_states_when_commands_stop(
     assert response.accepted, response.message
     assert device.relay_mask & 0b1100 == 0b0100
     assert ros_probe.wait_until(lambda: device.relay_mask & 0b1100 == 0b1000, 5.0)
-    assert 'watchdog: no command or heartbeat for' in process.log()
+    # The log line is written after the valves moved (and reaches the file a moment later).
+    assert ros_probe.wait_until(
+        lambda: 'watchdog: no command or heartbeat for' in process.log(), 5.0), process.log()
 
 
 def test_each_lines_chamber_sensor_is_published_in_pascal_and_a_broken_one_as_not_valid(
