@@ -64,6 +64,7 @@ def session_args(base: Path, record: bool) -> argparse.Namespace:
 
 
 def _wait(future: Any, timeout: float, what: str) -> Any:
+    """``future``'s result once done; AssertionError naming ``what`` after ``timeout`` s."""
     deadline = time.monotonic() + timeout
     while not future.done():
         if time.monotonic() > deadline:

@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from system_stack import Topic
+from system_stack import Topic, _wait
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -66,15 +66,6 @@ SAFE_VALVES = {'finger_left': VALVE_HOLD, 'finger_right': VALVE_HOLD, 'lock': VA
                'actuator': VALVE_VENT}  # lines.<name>.safe_state of config/rig_sim.yaml
 FINGERS = ('left', 'right')
 FINGER_LINES = ('finger_left', 'finger_right')
-
-
-def _wait(future: Any, timeout: float, what: str) -> Any:
-    deadline = time.monotonic() + timeout
-    while not future.done():
-        if time.monotonic() > deadline:
-            raise AssertionError(f'{what}: no answer within {timeout:.0f} s')
-        time.sleep(0.01)
-    return future.result()
 
 
 class Stack:
