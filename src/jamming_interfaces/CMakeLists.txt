@@ -25,6 +25,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/SetLinePressure.srv"
   "srv/SetSimObject.srv"
   "srv/SetValveState.srv"
+  "srv/SetValveStates.srv"
   "srv/StartRecording.srv"
   "action/Grasp.action"
   "action/Jam.action"

@@ -84,6 +84,69 @@ def test_no_transition_ever_opens_both_valves_of_a_line(rig: Rig) -> None:
             assert 'relay off 0' in commands[max(0, i - 3):i]
 
 
+def test_several_lines_are_set_with_every_closing_first_and_one_read_back_before_opening(
+        rig: Rig) -> None:
+    rig.driver.open()
+    rig.driver.set_state('jam', LineState.VENT)
+    sent = len(rig.board.commands)
+    readback = rig.driver.set_states({'jam': LineState.PRESSURIZE, 'finger': LineState.VENT})
+    # Hand-derived: jam (0, 1) closes exhaust 1 and opens inlet 0; finger (4, 5) closes inlet 4
+    # and opens exhaust 5; closings, one check, openings, one read-back.
+    assert rig.board.commands[sent:] == ['relay off 1', 'relay off 4', 'relay readall',
+                                         'relay on 0', 'relay on 5', 'relay readall']
+    assert rig.board.relay_mask == 0b10_0001
+    assert {name: r.state for name, r in readback.items()} == {'jam': LineState.PRESSURIZE,
+                                                               'finger': LineState.VENT}
+
+
+def test_a_safe_state_of_every_line_in_hold_is_one_transaction_without_opening(rig: Rig) -> None:
+    rig.driver.open()
+    rig.driver.set_states({'jam': LineState.PRESSURIZE, 'finger': LineState.VENT})
+    sent = len(rig.board.commands)
+    readback = rig.driver.set_states({'jam': LineState.HOLD, 'finger': LineState.HOLD})
+    assert rig.board.commands[sent:] == ['relay off 0', 'relay off 1', 'relay off 4',
+                                         'relay off 5', 'relay readall']
+    assert rig.board.relay_mask == 0
+    assert {r.state for r in readback.values()} == {LineState.HOLD}
+
+
+def test_batched_transitions_never_open_both_valves_of_a_line(rig: Rig) -> None:
+    rig.driver.open()
+    sequence = [LineState.PRESSURIZE, LineState.VENT, LineState.HOLD, LineState.PRESSURIZE,
+                LineState.VENT, LineState.PRESSURIZE]
+    for first, second in zip(sequence, reversed(sequence), strict=True):
+        rig.driver.set_states({'jam': first, 'finger': second})
+    assert len(rig.board.history) >= 12
+    assert not both_open_ever(rig.board.history, 0, 1)
+    assert not both_open_ever(rig.board.history, 4, 5)
+
+
+def test_a_batch_naming_an_unknown_line_is_refused_before_anything_is_sent(rig: Rig) -> None:
+    rig.driver.open()
+    sent = len(rig.board.commands)
+    with pytest.raises(ConfigError, match="unknown valve line 'thumb'; known lines: finger, jam"):
+        rig.driver.set_states({'jam': LineState.VENT, 'thumb': LineState.VENT})
+    with pytest.raises(ConfigError, match='set_states needs at least one line'):
+        rig.driver.set_states({})
+    assert len(rig.board.commands) == sent
+    assert rig.board.relay_mask == 0
+
+
+def test_a_welded_relay_keeps_its_partner_from_opening(rig: Rig) -> None:
+    rig.driver.open()
+    rig.driver.set_state('jam', LineState.PRESSURIZE)
+    rig.board.weld(0)  # the jam inlet's contacts weld shut
+    with pytest.raises(DeviceError, match="valve line 'jam': relay 0 still reads on after 'off'; "
+                       'not opening relay 1'):
+        rig.driver.set_states({'jam': LineState.VENT, 'finger': LineState.PRESSURIZE})
+    assert 'relay on 1' not in rig.board.commands
+    assert 'relay on 4' not in rig.board.commands  # no opening at all, not even another line's
+    assert rig.board.relay_mask == 0b01
+    with pytest.raises(DeviceError, match="valve line 'jam': commanded hold, board reads "
+                       'pressurize'):
+        rig.driver.set_state('jam', LineState.HOLD)
+
+
 def test_the_state_is_read_from_the_board_not_assumed(rig: Rig) -> None:
     rig.driver.open()
     rig.board.force_relays(0b10)  # someone else opened the jam exhaust

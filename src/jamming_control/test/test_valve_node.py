@@ -47,6 +47,13 @@ def set_state(probe: Any, line: str, state: int) -> Any:
                       SetValveState.Request(line=line, state=state))
 
 
+def set_states(probe: Any, lines: list[str], states: list[int]) -> Any:
+    from jamming_interfaces.srv import SetValveStates
+
+    return probe.call(SetValveStates, f'/{NODE}/set_states',
+                      SetValveStates.Request(lines=lines, states=states))
+
+
 def never_both_open(history: list[tuple[float, int]]) -> bool:
     for _, mask in history:
         for inlet, exhaust in CHANNELS.values():
@@ -107,8 +114,50 @@ def test_unknown_lines_and_states_are_refused_with_the_reason(
     assert unknown.message == "unknown line 'finger_right': known lines are finger_left, actuator"
     bad_state = set_state(ros_probe, 'actuator', 7)
     assert not bad_state.accepted
-    assert bad_state.message == 'unknown valve state 7: use 1 (PRESSURIZE), 2 (HOLD) or 3 (VENT)'
+    assert bad_state.message == ('unknown valve state 7 for actuator: use 1 (PRESSURIZE), '
+                                 '2 (HOLD) or 3 (VENT)')
     assert device.relay_mask == mask
+
+
+def test_several_lines_are_set_in_one_call_and_read_back_in_request_order(
+        board: tuple[NumatoEmulator, PtyServer], valves: Any, ros_probe: Any) -> None:
+    from jamming_interfaces.msg import LineState
+
+    device, _ = board
+    assert ros_probe.wait_until(lambda: device.relay_mask == 0b1000, 10.0)
+    response = set_states(ros_probe, ['actuator', 'finger_left'],
+                          [LineState.VALVE_PRESSURIZE, LineState.VALVE_VENT])
+    assert response.accepted, response.message
+    assert list(response.states) == [LineState.VALVE_PRESSURIZE, LineState.VALVE_VENT]
+    assert response.message == 'actuator: pressurize, finger_left: vent'
+    assert device.relay_mask == 0b0110  # actuator inlet 2, finger_left exhaust 1
+    response = set_states(ros_probe, ['finger_left', 'actuator'],
+                          [LineState.VALVE_HOLD, LineState.VALVE_HOLD])
+    assert response.accepted, response.message
+    assert device.relay_mask == 0
+    assert never_both_open(device.history)
+
+
+@pytest.mark.parametrize(('lines', 'states', 'message'), [
+    (['finger_left', 'thumb'], [1, 1],
+     "unknown line 'thumb': known lines are finger_left, actuator"),
+    (['finger_left', 'actuator'], [1, 9],
+     'unknown valve state 9 for actuator: use 1 (PRESSURIZE), 2 (HOLD) or 3 (VENT)'),
+    (['finger_left', 'actuator'], [1], '2 line(s) but 1 state(s): give one state per line'),
+    (['actuator', 'actuator'], [1, 3], 'line(s) actuator named more than once'),
+    ([], [], 'no line given'),
+])
+def test_a_batch_with_a_bad_entry_is_refused_whole_and_changes_nothing(
+        board: tuple[NumatoEmulator, PtyServer], valves: Any, ros_probe: Any,
+        lines: list[str], states: list[int], message: str) -> None:
+    device, _ = board
+    assert ros_probe.wait_until(lambda: device.relay_mask == 0b1000, 10.0)
+    sent = len(device.commands)
+    response = set_states(ros_probe, lines, states)
+    assert not response.accepted
+    assert response.message == message
+    assert device.relay_mask == 0b1000
+    assert not [c for c in device.commands[sent:] if c.startswith(('relay on', 'relay off'))]
 
 
 def test_the_watchdog_takes_the_lines_to_their_safe_states_when_commands_stop(

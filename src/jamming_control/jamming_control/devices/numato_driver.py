@@ -8,7 +8,8 @@ that the partner relay is off; a transition therefore always closes before it op
 state the driver reports is read back from the board, never assumed.
 
 Thread-safety: public methods hold one internal lock (one command in flight); calls serialise.
-A call blocks at most a few ``command_timeout_s`` (``set_state`` sends up to four commands).
+Each command waits at most ``command_timeout_s`` (``set_state`` sends up to four commands,
+``set_states`` two per line plus two).
 Link loss (port error or ``silence_limit`` consecutive timeouts) moves the driver to LOST:
 commands raise :class:`NotConnectedError` at once (never queued) and :meth:`poll` reconnects with
 bounded backoff. Nothing is replayed after a reconnect; the board keeps (or, after a power
@@ -193,38 +194,72 @@ class ValveManifold(SerialLink[dict[str, LineReadback]]):
     def set_state(self, line: str, state: LineState) -> LineReadback:
         """Drive ``line`` to ``state``, closing before opening, and return the read-back.
 
+        Sends ``relay off`` for the valve(s) to close, then, for PRESSURIZE or VENT, reads the
+        board back (``relay readall``) and only if the partner reads closed ``relay on``; a final
+        ``relay readall`` gives the result.
+
         :raises ConfigError: unknown line name or state (nothing sent).
         :raises NotConnectedError: link not connected (nothing sent, nothing queued).
         :raises DeviceError: the partner valve did not read closed, so the opening was not sent;
             or the read-back differs from ``state``.
         :raises DeviceTimeoutError / ProtocolError: as for :meth:`poll`.
         """
-        valve_line = self._line(line)
-        if not isinstance(state, LineState):
-            raise ConfigError(f'valve state must be a LineState, got {state!r}')
-        with self._lock:
-            self._require_connected()
+        return self.set_states({line: state})[line]
+
+    def set_states(self, states: Mapping[str, LineState]) -> dict[str, LineReadback]:
+        """Drive several lines at once, closing before opening, and return every line's read-back.
+
+        One transaction for all of them: every ``relay off`` first; then, if anything is to open,
+        one ``relay readall`` that must show every closed valve closed; then every ``relay on``;
+        then one ``relay readall``. A safe state of N lines therefore costs one read-back, not N.
+        The lines not named keep their state (they are read back too).
+
+        :raises ConfigError: an unknown line name or state, or no line (nothing sent).
+        :raises NotConnectedError: link not connected (nothing sent, nothing queued).
+        :raises DeviceError: a valve to be closed still read open, so no opening was sent (the
+            closings were); or a read-back differs from its commanded state (every such line
+            is named).
+        :raises DeviceTimeoutError / ProtocolError: as for :meth:`poll`.
+        """
+        if not states:
+            raise ConfigError('set_states needs at least one line')
+        plan: list[tuple[str, LineState, tuple[int, ...], int | None]] = []
+        for line, state in states.items():
+            valve_line = self._line(line)
+            if not isinstance(state, LineState):
+                raise ConfigError(f'valve state must be a LineState, got {state!r}')
             inlet, exhaust = valve_line.inlet_channel, valve_line.exhaust_channel
             if state is LineState.HOLD:
-                self._switch(inlet, on=False)
-                self._switch(exhaust, on=False)
+                plan.append((line, state, (inlet, exhaust), None))
+            elif state is LineState.PRESSURIZE:
+                plan.append((line, state, (exhaust,), inlet))
             else:
-                to_open, to_close = (
-                    (inlet, exhaust) if state is LineState.PRESSURIZE else (exhaust, inlet)
-                )
-                self._switch(to_close, on=False)
-                if self._read_relay(to_close):
-                    raise DeviceError(
-                        f"valve line {line!r}: relay {to_close} still reads on after 'off'; "
-                        f"not opening relay {to_open}"
-                    )
-                self._switch(to_open, on=True)
-            readback = self._read_states_locked()[line]
-            if readback.state is not state:
-                raise DeviceError(
-                    f'valve line {line!r}: commanded {state.value}, board reads '
-                    f'{readback.state.value}'
-                )
+                plan.append((line, state, (inlet,), exhaust))
+        with self._lock:
+            self._require_connected()
+            for _line_name, _state, to_close, _to_open in plan:
+                for channel in to_close:
+                    self._switch(channel, on=False)
+            openings = [(line, to_close, to_open) for line, _state, to_close, to_open in plan
+                        if to_open is not None]
+            if openings:
+                mask = self._read_mask()
+                for line, to_close, to_open in openings:
+                    still_on = [channel for channel in to_close if mask >> channel & 1]
+                    if still_on:
+                        raise DeviceError(
+                            f"valve line {line!r}: relay {still_on[0]} still reads on after "
+                            f"'off'; not opening relay {to_open}"
+                        )
+                for _line_name, _to_close, to_open in openings:
+                    self._switch(to_open, on=True)
+            readback = self._read_states_locked()
+            wrong = [f'valve line {line!r}: commanded {state.value}, board reads '
+                     f'{readback[line].state.value}'
+                     for line, state, _to_close, _to_open in plan
+                     if readback[line].state is not state]
+            if wrong:
+                raise DeviceError('; '.join(wrong))
             return readback
 
     def read_adc(self, channel: int) -> int:
@@ -326,23 +361,18 @@ class ValveManifold(SerialLink[dict[str, LineReadback]]):
             self._count(garbage_replies=1)
             raise ProtocolError(f'{self.name}: unexpected value {value!r} after {text!r}')
 
-    def _read_relay(self, channel: int) -> bool:
-        text = codec.relay_read(channel, self.relay_count)
+    def _read_mask(self) -> int:
+        """``relay readall``: bit N set = relay N on. Lock held by the caller."""
+        text = codec.relay_readall()
         value = self._command(text)
         try:
-            return codec.parse_on_off(value, text)
+            return codec.parse_mask(value, self.relay_count, text)
         except ProtocolError:
             self._count(garbage_replies=1)
             raise
 
     def _read_states_locked(self) -> dict[str, LineReadback]:
-        text = codec.relay_readall()
-        value = self._command(text)
-        try:
-            mask = codec.parse_mask(value, self.relay_count, text)
-        except ProtocolError:
-            self._count(garbage_replies=1)
-            raise
+        mask = self._read_mask()
         result = {
             name: LineReadback(
                 name=name,

@@ -89,7 +89,7 @@ from jamming_interfaces.msg import (
     SimGroundTruth,
     ValveBankState,
 )
-from jamming_interfaces.srv import SetLinePressure, SetValveState
+from jamming_interfaces.srv import SetLinePressure, SetValveState, SetValveStates
 
 #: A driver command without a reply after this long failed (the driver died mid-call), s.
 COMMAND_REPLY_TIMEOUT_S = 3.0
@@ -189,12 +189,14 @@ class ModeManagerNode(Node):
 
         self.pressure_clients = {r: self.create_client(SetLinePressure, f'{r}/set_pressure')
                                  for r in self.rig.regulators}
-        self.valve_client = self.create_client(SetValveState, f'{valves}/set_state')
+        self.valve_client = self.create_client(SetValveStates, f'{valves}/set_states')
         self.estop_client = self.create_client(Trigger, f'{turnbuckles}/estop')
         self.cable_pub = self.create_publisher(CableTarget, f'{turnbuckles}/cable_target', 20)
         self.queues: dict[str, deque[tuple[Command, Request | None]]] = {}
-        # device key -> (future, client, command, owner, sent at): one call in flight per device
-        self.in_flight: dict[str, tuple[Any, Any, Command, Request | None, float]] = {}
+        # device key -> (future, client, [(command, owner)], sent at): one call in flight per
+        # device; the valve commands queued behind it go out together in the next call
+        self.in_flight: dict[str, tuple[Any, Any, list[tuple[Command, Request | None]],
+                                        float]] = {}
 
         self.state_pub = self.create_publisher(GrasperState, 'grasper_state', LATCHED_QOS)
         self.heartbeat_pub = self.create_publisher(Header, 'jamming/heartbeat', 10)
@@ -484,31 +486,43 @@ class ModeManagerNode(Node):
 
     # ================================================================ commands
     def _execute(self, commands: tuple[Command, ...], owner: Request | None) -> None:
-        """Send commands; per device they go out in order, one in flight at a time."""
+        """Send commands; per device they go out in order, one call in flight at a time.
+
+        Valve commands that queue up behind a call in flight (a safe state's lines, say) go out
+        together in the next ``set_states`` call, one board transaction; a line named twice
+        takes its last state.
+        """
         for command in commands:
             if isinstance(command, MoveCable | StopCable | IdleCable):
                 self._publish_cable(command)
                 continue
             key = command.regulator if isinstance(command, SetPressure) else 'valves'
             self.queues.setdefault(key, deque()).append((command, owner))
+        for key in dict.fromkeys(c.regulator if isinstance(c, SetPressure) else 'valves'
+                                 for c in commands if isinstance(c, SetPressure | SetValve)):
             self._pump(key)
 
     def _pump(self, key: str) -> None:
         if key in self.in_flight or not self.queues.get(key):
             return
-        command, owner = self.queues[key].popleft()
+        queue = self.queues[key]
+        batch = [queue.popleft()]
+        command = batch[0][0]
         if isinstance(command, SetPressure):
             client = self.pressure_clients[command.regulator]
             request: Any = SetLinePressure.Request(setpoint_pa=float(command.setpoint_pa))
         else:
+            batch += [queue.popleft() for _ in range(len(queue))]
+            states = {c.line: _VALVE_MSG[c.state] for c, _owner in batch
+                      if isinstance(c, SetValve)}
             client = self.valve_client
-            request = SetValveState.Request(line=command.line, state=_VALVE_MSG[command.state])
+            request = SetValveStates.Request(lines=list(states), states=list(states.values()))
         if not client.service_is_ready():
-            self._failed(command, owner, f'{client.srv_name} is not available')
+            self._failed_batch(batch, f'{client.srv_name} is not available')
             self._pump(key)
             return
         future = client.call_async(request)
-        self.in_flight[key] = (future, client, command, owner, time.monotonic())
+        self.in_flight[key] = (future, client, batch, time.monotonic())
 
         def done(fut: Any) -> None:
             with self.lock:
@@ -518,24 +532,28 @@ class ModeManagerNode(Node):
                 del self.in_flight[key]
                 response = fut.result() if fut.exception() is None else None
                 if response is None:
-                    self._failed(command, owner, f'{client.srv_name} failed: {fut.exception()}')
+                    self._failed_batch(batch, f'{client.srv_name} failed: {fut.exception()}')
                 elif not response.accepted:
-                    self._failed(command, owner, response.message)
+                    self._failed_batch(batch, response.message)
                 self._pump(key)
 
         future.add_done_callback(done)
 
     def _expire_calls(self, now: float) -> None:
         """Fail calls a driver never answered (it died mid-call) so its queue moves on."""
-        for key, (future, client, command, owner, sent) in list(self.in_flight.items()):
+        for key, (future, client, batch, sent) in list(self.in_flight.items()):
             if now - sent < COMMAND_REPLY_TIMEOUT_S:
                 continue
             del self.in_flight[key]
             client.remove_pending_request(future)
             future.cancel()
-            self._failed(command, owner, f'{client.srv_name} did not answer within '
-                                         f'{COMMAND_REPLY_TIMEOUT_S:.1f} s')
+            self._failed_batch(batch, f'{client.srv_name} did not answer within '
+                                      f'{COMMAND_REPLY_TIMEOUT_S:.1f} s')
             self._pump(key)
+
+    def _failed_batch(self, batch: list[tuple[Command, Request | None]], message: str) -> None:
+        for command, owner in batch:
+            self._failed(command, owner, message)
 
     def _failed(self, command: Command, owner: Request | None, message: str) -> None:
         self.get_logger().warning(f'command {command} refused: {message}')

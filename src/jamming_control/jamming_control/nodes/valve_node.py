@@ -6,6 +6,8 @@ Interfaces:
 - ``~/set_state`` ``jamming_interfaces/SetValveState``: PRESSURIZE / HOLD / VENT one line
   (``LineState.VALVE_*``); the driver closes before it opens, so a line never has both valves
   open, not even during the transition;
+- ``~/set_states`` ``jamming_interfaces/SetValveStates``: several lines in one transaction (all
+  closings, one read-back, all openings, one read-back); what the mode manager's safe state uses;
 - ``~/connection`` (latched), ``/diagnostics``.
 
 Parameters: ``port``, ``relay_count``, ``line_names`` and per line ``lines.<name>.inlet_channel``,
@@ -28,7 +30,7 @@ from jamming_control.devices.transport import ConnectionState, SerialOpener, Ser
 from jamming_control.errors import ConfigError, JammingControlError
 from jamming_control.nodes.driver_base import DriverNode, LinkReport, connection_code, run_node
 from jamming_interfaces.msg import Connection, LineState, ValveBankState, ValveState
-from jamming_interfaces.srv import SetValveState
+from jamming_interfaces.srv import SetValveState, SetValveStates
 
 TO_MSG = {numato.LineState.PRESSURIZE: LineState.VALVE_PRESSURIZE,
           numato.LineState.HOLD: LineState.VALVE_HOLD,
@@ -77,6 +79,7 @@ class ValveNode(DriverNode):
         self.readback: dict[str, numato.LineReadback] = {}
         self.state_pub = self.create_lifecycle_publisher(ValveBankState, '~/state', 10)
         self.create_service(SetValveState, '~/set_state', self._on_set_state)
+        self.create_service(SetValveStates, '~/set_states', self._on_set_states)
 
     # ---------------------------------------------------------------- hooks
     def device_configure(self) -> None:
@@ -162,21 +165,53 @@ class ValveNode(DriverNode):
     def _on_set_state(self, request: SetValveState.Request,
                       response: SetValveState.Response) -> SetValveState.Response:
         def apply() -> str:
-            assert self.driver is not None
-            if request.line not in self.line_channels:
-                raise ConfigError(f"unknown line '{request.line}': known lines are "
-                                  f"{', '.join(self.line_names)}")
-            if request.state not in FROM_MSG:
-                raise ConfigError(f'unknown valve state {request.state}: use 1 (PRESSURIZE), '
-                                  '2 (HOLD) or 3 (VENT)')
-            readback = self.driver.set_state(request.line, FROM_MSG[request.state])
-            self.readback[request.line] = readback
-            self._publish(dict(self.readback))
-            response.state = TO_MSG[readback.state]
-            return f'{request.line}: {readback.state.value}'
+            (state,) = self._apply({request.line: request.state})
+            response.state = state
+            return f'{request.line}: {_state_text(state)}'
 
         response.accepted, response.message = self.guarded(apply)
         return response
+
+    def _on_set_states(self, request: SetValveStates.Request,
+                       response: SetValveStates.Response) -> SetValveStates.Response:
+        def apply() -> str:
+            lines, states = list(request.lines), list(request.states)
+            if len(lines) != len(states):
+                raise ConfigError(f'{len(lines)} line(s) but {len(states)} state(s): give one '
+                                  'state per line')
+            repeated = sorted({line for line in lines if lines.count(line) > 1})
+            if repeated:
+                raise ConfigError(f"line(s) {', '.join(repeated)} named more than once")
+            response.states = self._apply(dict(zip(lines, states, strict=True)))
+            return ', '.join(f'{line}: {_state_text(state)}'
+                             for line, state in zip(lines, response.states, strict=True))
+
+        response.accepted, response.message = self.guarded(apply)
+        return response
+
+    def _apply(self, requested: dict[str, int]) -> list[int]:
+        """Check every line and state, then set them in one driver transaction; publish.
+
+        Returns the read-back states (``LineState.VALVE_*``) in request order.
+
+        :raises ConfigError: no line, an unknown line or state (nothing sent).
+        :raises JammingControlError: from :meth:`ValveManifold.set_states`.
+        """
+        assert self.driver is not None
+        if not requested:
+            raise ConfigError('no line given')
+        for line, state in requested.items():
+            if line not in self.line_channels:
+                raise ConfigError(f"unknown line '{line}': known lines are "
+                                  f"{', '.join(self.line_names)}")
+            if state not in FROM_MSG:
+                raise ConfigError(f'unknown valve state {state} for {line}: use 1 '
+                                  '(PRESSURIZE), 2 (HOLD) or 3 (VENT)')
+        readback = self.driver.set_states(
+            {line: FROM_MSG[state] for line, state in requested.items()})
+        self.readback.update(readback)
+        self._publish(dict(self.readback))
+        return [TO_MSG[readback[line].state] for line in requested]
 
     # ---------------------------------------------------------------- publishing
     def _publish(self, readback: dict[str, numato.LineReadback]) -> None:
@@ -200,6 +235,10 @@ class ValveNode(DriverNode):
             header=header, lines=lines,
             # ``since`` is when the connection state was entered, not this readback's stamp.
             connection=self.connection_message(report)))
+
+
+def _state_text(state: int) -> str:
+    return FROM_MSG[state].value
 
 
 def main(args: list[str] | None = None) -> int:

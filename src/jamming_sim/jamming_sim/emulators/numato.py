@@ -51,6 +51,7 @@ class NumatoEmulator:
         self._lock = threading.Lock()
         self._buf = bytearray()
         self._relays = 0
+        self._welded = 0
         self._gpio = 0
         self.history: list[tuple[float, int]] = []
         self.commands: list[str] = []
@@ -69,6 +70,12 @@ class NumatoEmulator:
         """Set the relays as if something else drove the board (fault tests)."""
         with self._lock:
             self._set_relays(mask & ((1 << self.relay_count) - 1), now)
+
+    def weld(self, channel: int, now: float = 0.0) -> None:
+        """Weld relay ``channel`` closed (fault tests): it turns on and ignores every ``off``."""
+        with self._lock:
+            self._welded |= 1 << channel
+            self._set_relays(self._relays | self._welded, now)
 
     def reset_link(self) -> None:
         """Drop partial input."""
@@ -104,6 +111,7 @@ class NumatoEmulator:
 
     # ------------------------------------------------------------------ internals
     def _set_relays(self, mask: int, now: float) -> None:
+        mask |= self._welded
         if mask != self._relays:
             self._relays = mask
             append_bounded(self.history, (now, mask))
