@@ -9,8 +9,12 @@ its own; goals go through a :class:`~jamming_control.cli.ros_client.RosClient`.
    description's documented time constants: a chamber fed through its valve is first order,
    ``tau = V / G`` (``G`` the supply or exhaust conductance), so a step of ``dp`` comes within
    ``tol`` after ``tau ln(|dp| / tol)``; a cable moves ``travel / speed`` (the travel the
-   result reports, the configured grasp and release speeds); the shape lock's settle time is
-   waited as configured. Ratio = wall time / physical time (1.00 = no overhead).
+   result reports, the configured grasp and release speeds), and a cable tensioned to ``T``
+   gets there later by the drive's following lag: the sim's ODrive (a P position loop over a
+   P velocity loop) runs ``(tau + d w) / (K_v K_p)`` rev behind its ramp under the load torque
+   ``tau = T / (N/N m)`` at ``w`` rev/s (gains from :mod:`jamming_sim.rig.devices`); the shape
+   lock's settle time is waited as configured. Ratio = wall time / physical time (1.00 = no
+   overhead).
 2. Fault reaction: ``--faults`` times, the vacuum regulator is unplugged (``sim/inject_fault``)
    while a pinch pumps the fingers down. From the service request (its reply is listed too:
    the driver may see the port vanish before the reply is back) to: the regulator driver's
@@ -54,6 +58,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 from jamming_interfaces.action import Grasp, Release, ShapeLock  # noqa: E402
 from jamming_interfaces.msg import Connection, GrasperState, ValveBankState  # noqa: E402
 from jamming_interfaces.srv import InjectFault, SetSimObject  # noqa: E402
+from jamming_sim.rig import devices  # noqa: E402
 
 CONFIG = ROOT / 'config' / 'rig_sim.yaml'
 WATCHDOG_S = 1.0  # watchdog_timeout_s of the generated driver parameters
@@ -159,6 +164,17 @@ class Bench:
         tau = pneumatics.lines[line].volume_m3 / pneumatics.exhaust_conductance_m3_s
         return tau * math.log(abs(from_pa) / threshold) if abs(from_pa) > threshold else 0.0
 
+    def following_lag_s(self, tension_n: float, speed_m_s: float) -> float:
+        """Time by which the slowest finger's cable trails its ramp under ``tension_n``."""
+        lags = []
+        for spec in self.rig.fingers.values():
+            rev_s = speed_m_s / spec.travel_per_motor_rev_m
+            torque = tension_n / spec.torque_to_tension_n_per_nm
+            lag_rev = (torque + devices.TURNBUCKLE_DAMPING_NM_PER_REV_S * rev_s) / (
+                devices.TURNBUCKLE_VEL_GAIN_NM_PER_REV_S * devices.TURNBUCKLE_POS_GAIN_PER_S)
+            lags.append(lag_rev * spec.travel_per_motor_rev_m / speed_m_s)
+        return max(lags)
+
     def sequence(self) -> list[tuple[str, float, float]]:
         """Run the paper's sequence once; (behaviour, wall s, physical s) per goal."""
         b = self.rig.behaviour
@@ -179,7 +195,10 @@ class Bench:
             self.set_object(*ball)
             seconds, result = self.goal('grasp', Grasp.Goal(grasp_type=kind))
             travel = max(result.measured.cable_travels_m)
-            physical = travel / b.grasp_speed_m_s
+            tension = min(max(result.measured.cable_tensions_n), b.pinch_target_tension_n
+                          if kind == Grasp.Goal.PINCH else b.wrap_target_tension_n)
+            physical = (travel / b.grasp_speed_m_s
+                        + self.following_lag_s(tension, b.grasp_speed_m_s))
             if kind == Grasp.Goal.PINCH:
                 physical += max(self.fill_s(line, b.jam_vacuum_pa, b.jam_tolerance_pa)
                                 for line in fingers)

@@ -154,7 +154,8 @@ behaviour:                            # goal defaults (a 0 in a goal field takes
   grasp_speed_m_s: 0.005              # grasp: cable speed while tensioning, m/s
   grasp_timeout_s: 20.0               # grasp: timeout of the whole goal, s
   tension_tolerance_n: 0.5            # target tension reached within this, N
-  tension_confirm_time_s: 0.1         # target tension or torque rise must last this long, s
+  tension_confirm_time_s: 0.1         # target tension or torque rise must last this long, s,
+  tension_confirm_travel_m: 0.001     # ... until the cable has moved this far (then at once), m
   contact_torque_rise_nm: 0.003       # contact: motor torque rise over the start value, N m
   contact_stall_travel_m: 0.0002      # contact: travel stalled = moved less than this ...
   contact_stall_time_s: 0.3           # ... within this long, s

@@ -153,7 +153,8 @@ behaviour:                            # goal defaults (a 0 in a goal field takes
   grasp_speed_m_s: 0.005              # grasp: cable speed while tensioning, m/s
   grasp_timeout_s: 20.0               # grasp: timeout of the whole goal, s
   tension_tolerance_n: 0.5            # target tension reached within this, N
-  tension_confirm_time_s: 0.1         # target tension or torque rise must last this long, s
+  tension_confirm_time_s: 0.1         # target tension or torque rise must last this long, s,
+  tension_confirm_travel_m: 0.001     # ... until the cable has moved this far (then at once), m
   # Contact from a torque rise is ambiguous for jammed fingers, whose own bending takes ~10 N
   # of cable tension before they reach an object; above the grasp targets, grasps end on their
   # target tension or on a travel stall instead.

@@ -275,19 +275,20 @@ def test_pinch_jams_first_then_tensions_until_contact() -> None:
     assert s.commands == (MoveCable('left', CableMode.TENSION, 0.035, 15.0, 0.005),
                           MoveCable('right', CableMode.TENSION, 0.035, 15.0, 0.005))
     assert dict(s.holds) == {'finger_left': -85000.0, 'finger_right': -85000.0}
-    s = pinch.step(jammed_fingers(1.2, {'left': (0.001, 1.0, 0.0015, False),
-                                        'right': (0.001, 1.0, 0.0015, False)}))
+    s = pinch.step(jammed_fingers(1.2, {'left': (0.0005, 1.0, 0.0015, False),
+                                        'right': (0.0005, 1.0, 0.0015, False)}))
     assert s.commands == ()
     # Left: torque 4.0 mN m above its 1.0 mN m start (threshold 3 mN m), which must last the
-    # 0.1 s confirm time. Right: the drive's contact flag counts at once.
-    s = pinch.step(jammed_fingers(1.4, {'left': (0.002, 5.4, 0.005, False),
-                                        'right': (0.002, 2.0, 0.002, True)}))
+    # 0.1 s confirm time (the cable moved less than the 1 mm after which it counts at once).
+    # Right: the drive's contact flag counts at once.
+    s = pinch.step(jammed_fingers(1.4, {'left': (0.0008, 5.4, 0.005, False),
+                                        'right': (0.0008, 2.0, 0.002, True)}))
     assert s.commands == (StopCable('right'),)
-    s = pinch.step(jammed_fingers(1.45, {'left': (0.002, 5.4, 0.005, False),
-                                         'right': (0.002, 2.0, 0.002, True)}))
+    s = pinch.step(jammed_fingers(1.45, {'left': (0.0008, 5.4, 0.005, False),
+                                         'right': (0.0008, 2.0, 0.002, True)}))
     assert s.commands == ()
-    s = pinch.step(jammed_fingers(1.5, {'left': (0.002, 5.4, 0.005, False),
-                                        'right': (0.002, 2.0, 0.002, True)}))
+    s = pinch.step(jammed_fingers(1.5, {'left': (0.0008, 5.4, 0.005, False),
+                                        'right': (0.0008, 2.0, 0.002, True)}))
     assert s.commands == (StopCable('left'),)
     assert s.outcome is not None
     assert s.event is Event.BEHAVIOUR_SUCCEEDED
@@ -336,6 +337,22 @@ def test_a_tension_spike_as_the_cable_starts_does_not_end_the_grasp() -> None:
     assert s.commands == (StopCable('left'),)
     assert s.outcome is not None
     assert s.outcome.message == 'pinch grasp holds; left: motor torque rose 7.5 mN m (9.0 N)'
+
+
+def test_a_target_tension_counts_at_once_once_the_cable_has_moved_a_millimetre() -> None:
+    # rig_sim.yaml: tension_confirm_travel_m 0.001 (the rotor is at speed by then), 0.5 N
+    # tolerance: 9.6 N reaches a 10 N target.
+    pinch = PinchBehaviour(RIG, ['left'], target_tension_n=10.0)
+    pinch.step(obs(0.0))
+    pinch.step(jammed_fingers(1.0, {'left': (0.002, 0.2, 0.001, False)}))
+    # 0.9 mm moved: the target must still last 0.1 s.
+    s = pinch.step(jammed_fingers(1.5, {'left': (0.0029, 9.6, 0.001, False)}))
+    assert (s.outcome, s.commands) == (None, ())
+    # 1.0 mm moved: the next sample at the target ends the tensioning, 20 ms later.
+    s = pinch.step(jammed_fingers(1.52, {'left': (0.0030, 9.7, 0.001, False)}))
+    assert s.outcome is not None
+    assert s.outcome.message.startswith(
+        'pinch grasp holds; left: target tension 10.0 N reached (9.7 N)')
 
 
 def test_a_stalled_cable_counts_as_contact() -> None:
@@ -507,17 +524,18 @@ def test_wrap_vents_tensions_and_jams_after() -> None:
     assert s.commands == (MoveCable('left', CableMode.TENSION, 0.035, 8.0, 0.005),
                           MoveCable('right', CableMode.TENSION, 0.035, 8.0, 0.005))
     assert dict(s.holds) == {}
-    s = wrap.step(obs(1.0, fingers={'left': (0.02, 3.0, 0.004, False),
-                                    'right': (0.02, 3.0, 0.004, False)}))
-    assert (s.phase, s.commands) == ('tension', ())  # the 3.5 mN m rise must last 0.1 s
-    s = wrap.step(obs(1.1, fingers={'left': (0.02, 3.0, 0.004, False),
-                                    'right': (0.02, 3.0, 0.004, False)}))
+    s = wrap.step(obs(1.0, fingers={'left': (0.0008, 3.0, 0.004, False),
+                                    'right': (0.0008, 3.0, 0.004, False)}))
+    # Under 1 mm moved: the 3.5 mN m rise must last 0.1 s.
+    assert (s.phase, s.commands) == ('tension', ())
+    s = wrap.step(obs(1.1, fingers={'left': (0.0008, 3.0, 0.004, False),
+                                    'right': (0.0008, 3.0, 0.004, False)}))
     assert s.phase == 'lock'
     assert s.commands == (StopCable('left'), StopCable('right'),
                           SetPressure('vacuum_regulator', -85000.0),
                           SetValve('finger_left', P), SetValve('finger_right', P))
-    s = wrap.step(jammed_fingers(2.0, {'left': (0.02, 3.0, 0.004, False),
-                                       'right': (0.02, 3.0, 0.004, False)}))
+    s = wrap.step(jammed_fingers(2.0, {'left': (0.0008, 3.0, 0.004, False),
+                                       'right': (0.0008, 3.0, 0.004, False)}))
     assert s.outcome is not None
     assert s.outcome.final_mode is Mode.GRASP_HOLD
     assert s.outcome.contact
@@ -528,9 +546,9 @@ def test_a_wrap_without_jamming_holds_no_line() -> None:
     wrap = WrapBehaviour(RIG, ['left'])
     wrap.step(obs(0.0))
     wrap.step(obs(0.1))
-    s = wrap.step(obs(0.2, fingers={'left': (0.01, 8.0, 0.006, False)}))
-    assert s.outcome is None  # at the 8 N target, not yet for the 0.1 s confirm time
-    s = wrap.step(obs(0.3, fingers={'left': (0.01, 8.0, 0.006, False)}))
+    s = wrap.step(obs(0.2, fingers={'left': (0.0006, 8.0, 0.006, False)}))
+    assert s.outcome is None  # at the 8 N target after 0.6 mm: not yet for the 0.1 s
+    s = wrap.step(obs(0.3, fingers={'left': (0.0006, 8.0, 0.006, False)}))
     assert s.outcome is not None
     assert s.outcome.success
     assert s.commands == ()

@@ -75,9 +75,9 @@ Schema (every key required unless marked optional)::
       vent_threshold_pa, vent_timeout_s, lock_actuator_pressure_pa, lock_vacuum_pa,
       lock_settle_time_s, lock_tolerance_pa, lock_timeout_s, pinch_target_tension_n,
       wrap_target_tension_n, grasp_max_travel_m, grasp_speed_m_s, grasp_timeout_s,
-      tension_tolerance_n, tension_confirm_time_s, contact_torque_rise_nm, contact_stall_travel_m,
-      contact_stall_time_s, hold_band_pa, release_speed_m_s, release_timeout_s, home_tolerance_m,
-      stiffness_timeout_s
+      tension_tolerance_n, tension_confirm_time_s, tension_confirm_travel_m,
+      contact_torque_rise_nm, contact_stall_travel_m, contact_stall_time_s, hold_band_pa,
+      release_speed_m_s, release_timeout_s, home_tolerance_m, stiffness_timeout_s
       (see :class:`BehaviourDefaults` for units and ranges)
     safety:
       vacuum_limit_pa: float           # most negative gauge setpoint allowed, [-ambient, 0)
@@ -293,7 +293,10 @@ class BehaviourDefaults:
 
     Pressures gauge Pa (negative = vacuum), tensions N, travels m, speeds m/s, times s, torque N m.
     A line counts as jammed at or below ``jammed_threshold_pa`` and as vented when
-    ``|p| <= vent_threshold_pa``.
+    ``|p| <= vent_threshold_pa``. While a cable is tensioned, its target tension or a torque
+    rise counts once it has lasted ``tension_confirm_time_s``, or at once when the cable has
+    moved ``tension_confirm_travel_m`` since the tensioning began (the rotor's acceleration,
+    which the current-based tension estimate also carries, is over by then).
     """
 
     jam_vacuum_pa: float
@@ -314,6 +317,7 @@ class BehaviourDefaults:
     grasp_timeout_s: float
     tension_tolerance_n: float
     tension_confirm_time_s: float
+    tension_confirm_travel_m: float
     contact_torque_rise_nm: float
     contact_stall_travel_m: float
     contact_stall_time_s: float
@@ -959,6 +963,7 @@ class _Parser:
             grasp_timeout_s=sec.number('grasp_timeout_s', 0.0, 600.0, lo_open=True),
             tension_tolerance_n=sec.number('tension_tolerance_n', 0.0, min_tension, lo_open=True),
             tension_confirm_time_s=sec.number('tension_confirm_time_s', 0.0, 10.0),
+            tension_confirm_travel_m=sec.number('tension_confirm_travel_m', 0.0, max_travel),
             contact_torque_rise_nm=sec.number('contact_torque_rise_nm', 0.0, 100.0, lo_open=True),
             contact_stall_travel_m=sec.number('contact_stall_travel_m', 0.0, 0.1, lo_open=True),
             contact_stall_time_s=sec.number('contact_stall_time_s', 0.0, 60.0, lo_open=True),

@@ -845,27 +845,40 @@ class _CableWatch:
 
     The drive's tension and torque are estimated from motor current, which also carries the
     torque that accelerates the rotor: the first samples of a move can read tens of newtons
-    with the cable slack. A tension at the target or a torque rise therefore counts only once
-    it has lasted ``confirm_s`` (``behaviour.tension_confirm_time_s``) without a break.
+    with the cable slack. Until the cable has moved ``confirm_travel_m``
+    (``behaviour.tension_confirm_travel_m``) since the watch began, a tension at the target or
+    a torque rise therefore counts only once it has lasted ``confirm_s``
+    (``behaviour.tension_confirm_time_s``) without a break; once the cable has moved that far
+    the rotor is at speed and a reading counts at once.
     """
 
-    def __init__(self, t_s: float, finger: FingerObservation, confirm_s: float) -> None:
+    def __init__(self, t_s: float, finger: FingerObservation, confirm_s: float,
+                 confirm_travel_m: float = 0.0) -> None:
         self.baseline_torque_nm = finger.torque_nm
+        self.start_travel_m = finger.travel_m
         self.progress_t_s = t_s
         self.progress_travel_m = finger.travel_m
         self.confirm_s = confirm_s
+        self.confirm_travel_m = confirm_travel_m
         self.done = False
         self.contact = False
         self.cause = ''
         self.moved = False
         self._since: dict[str, float] = {}
 
-    def lasting(self, what: str, now: bool, t_s: float) -> bool:
-        """Whether condition ``what`` has held since ``confirm_s`` ago (``now``: it holds)."""
+    def lasting(self, what: str, now: bool, t_s: float, travel_m: float) -> bool:
+        """Whether condition ``what`` counts (``now``: it holds in the sample at ``t_s``).
+
+        It counts at once when the cable (now at ``travel_m``) has moved ``confirm_travel_m``
+        since the watch began, else once it has held since ``confirm_s`` ago.
+        """
         if not now:
             self._since.pop(what, None)
             return False
         since = self._since.setdefault(what, t_s)
+        if self.confirm_travel_m > 0.0 and (
+                travel_m - self.start_travel_m >= self.confirm_travel_m):
+            return True
         return t_s - since >= self.confirm_s - 1e-9  # sample times are floats: 1.2 - 1.1 < 0.1
 
     def update(
@@ -880,7 +893,7 @@ class _CableWatch:
         if finger.contact:
             return 'drive reported contact'
         rise = finger.torque_nm - self.baseline_torque_nm
-        if self.lasting('rise', rise >= rise_nm, t_s):
+        if self.lasting('rise', rise >= rise_nm, t_s, finger.travel_m):
             return f'motor torque rose {rise * 1000.0:.1f} mN m'
         if finger.travel_m - self.progress_travel_m >= stall_travel_m:
             self.progress_t_s = t_s
@@ -943,7 +956,8 @@ class _GraspBehaviour(Behaviour):
             if finger is None:
                 return f'no reading from finger {name} drive'
             self._watch[name] = _CableWatch(self.obs.t_s, finger,
-                                            defaults.tension_confirm_time_s)
+                                            defaults.tension_confirm_time_s,
+                                            defaults.tension_confirm_travel_m)
             cap = self.rig.fingers[name].home_travel_m + self.max_travel_m
             self._emit(MoveCable(name, CableMode.TENSION, cap, self.target_tension_n,
                                  self.speed_m_s))
@@ -956,7 +970,7 @@ class _GraspBehaviour(Behaviour):
                     continue
                 at_target = (finger.tension_n
                              >= self.target_tension_n - defaults.tension_tolerance_n)
-                if watch.lasting('target', at_target, self.obs.t_s):
+                if watch.lasting('target', at_target, self.obs.t_s, finger.travel_m):
                     watch.done = True
                     watch.cause = f'target tension {self.target_tension_n:.1f} N reached'
                     watch.contact = finger.contact

@@ -55,6 +55,18 @@ from jamming_sim.rig.rig import Rig
 STOP_DAMPING_NM_PER_REV_S = 0.05
 """Viscous term of a stalled drive train (N m per rev/s): stops the rotor without chatter."""
 
+# ESTIMATES for a small BLDC turnbuckle motor (2208-class gimbal motor): rotor inertia
+# 5e-6 kg m^2, viscous friction 1e-4 N m/(rev/s), and a velocity gain tuned to it
+# (velocity-loop bandwidth vel_gain / (2 pi J) = 95 rad/s, stable at the emulator's 1 ms step),
+# under the ODrive's default position gain. The drive's torque estimate while moving at grasp
+# speed is then the cable's torque within about 1 N of tension. Following a ramp at w rev/s
+# against a load torque tau, this cascade lags its setpoint by (tau + damping w) /
+# (vel_gain pos_gain) rev (bench/bench_mode_manager.py counts that lag as physical).
+TURNBUCKLE_INERTIA_KG_M2 = 5.0e-6
+TURNBUCKLE_DAMPING_NM_PER_REV_S = 1.0e-4
+TURNBUCKLE_VEL_GAIN_NM_PER_REV_S = 3.0e-3
+TURNBUCKLE_POS_GAIN_PER_S = 20.0
+
 
 @dataclass
 class AxisFaults:
@@ -109,13 +121,11 @@ class DeviceBridge:
         if d.can.interface != 'slcan':
             raise EmulatorError(f'can.interface is {d.can.interface!r}: the simulated rig '
                                 'serves its ODrive axes behind an SLCAN adapter; use slcan')
-        # ESTIMATES for a small BLDC turnbuckle motor (2208-class gimbal motor): rotor inertia
-        # 5e-6 kg m^2, viscous friction 1e-4 N m/(rev/s), and a velocity gain tuned to it
-        # (velocity-loop bandwidth vel_gain / (2 pi J) = 95 rad/s, stable at the emulator's
-        # 1 ms step). The drive's torque estimate while moving at grasp speed is then the
-        # cable's torque within about 1 N of tension.
-        self._axes = {f.name: AxisSim(node_id=f.spec.node_id, inertia_kg_m2=5.0e-6,
-                                      damping_nm_per_rev_s=1.0e-4, vel_gain=3.0e-3)
+        self._axes = {f.name: AxisSim(node_id=f.spec.node_id,
+                                      inertia_kg_m2=TURNBUCKLE_INERTIA_KG_M2,
+                                      damping_nm_per_rev_s=TURNBUCKLE_DAMPING_NM_PER_REV_S,
+                                      vel_gain=TURNBUCKLE_VEL_GAIN_NM_PER_REV_S,
+                                      pos_gain=TURNBUCKLE_POS_GAIN_PER_S)
                       for f in self.rig.fingers}
         self.odrive = ODriveEmulator(list(self._axes.values()))
         for f in self.rig.fingers:
