@@ -264,8 +264,14 @@ class SystemStack:
 
     # ------------------------------------------------------------------ goals
     def start(self, action: str, goal: Any) -> tuple[Any, Any]:
-        """Send a goal; return (goal handle, result future). The mode manager accepts all."""
-        handle = _wait(self.actions[action].send_goal_async(goal), 10.0, f'{action} goal')
+        """Send a goal; return (goal handle, result future). The mode manager accepts all.
+
+        Waits for the action server first: after a restart of the mode manager, a goal sent
+        before discovery has matched both ways is delivered only once it has (seen: 12 s).
+        """
+        client = self.actions[action]
+        assert client.wait_for_server(timeout_sec=30.0), f'action {action} is not available'
+        handle = _wait(client.send_goal_async(goal), 10.0, f'{action} goal')
         assert handle.accepted, f'{action} did not accept the goal'
         return handle, handle.get_result_async()
 
