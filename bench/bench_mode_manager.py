@@ -52,13 +52,13 @@ import harness  # noqa: E402
 from jamming_control.cli import up  # noqa: E402  (rclpy reads ROS_DOMAIN_ID at init: main() sets it)
 from jamming_control.cli.ros_client import RosClient  # noqa: E402
 from jamming_control.nodes.driver_base import LATCHED_QOS  # noqa: E402
+from jamming_sim.rig import devices  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from jamming_interfaces.action import Grasp, Release, ShapeLock  # noqa: E402
 from jamming_interfaces.msg import Connection, GrasperState, ValveBankState  # noqa: E402
 from jamming_interfaces.srv import InjectFault, SetSimObject  # noqa: E402
-from jamming_sim.rig import devices  # noqa: E402
 
 CONFIG = ROOT / 'config' / 'rig_sim.yaml'
 WATCHDOG_S = 1.0  # watchdog_timeout_s of the generated driver parameters

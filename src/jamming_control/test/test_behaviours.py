@@ -33,6 +33,7 @@ from jamming_control.modes.observation import (
     SetValve,
     StopCable,
     ValveState,
+    valve_batch,
 )
 from jamming_sim.errors import ModelInputError
 from jamming_sim.rig_description import RigDescription, parse_rig_description
@@ -752,6 +753,15 @@ def test_a_line_safe_in_pressurize_keeps_its_regulator_setpoint() -> None:
     assert SetValve('lock', P) in commands
     assert SetPressure('vacuum_regulator', 0.0) not in commands
     assert SetPressure('pressure_regulator', 0.0) in commands
+
+
+def test_queued_valve_commands_merge_into_one_request_each_line_with_its_last_state() -> None:
+    # The safe state after a pinch's VENT of the left finger was still queued: one call, left
+    # once (where it was first named) with its later HOLD.
+    merged = valve_batch([SetValve('finger_left', V), SetValve('finger_right', H),
+                          SetValve('finger_left', H), SetValve('actuator', V)])
+    assert list(merged.items()) == [('finger_left', H), ('finger_right', H), ('actuator', V)]
+    assert valve_batch([]) == {}
 
 
 def test_a_command_the_interlock_refuses_is_never_emitted_and_the_behaviour_holds() -> None:

@@ -11,7 +11,7 @@ Everything here is immutable and thread-safe.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from enum import Enum, IntEnum
 
@@ -145,3 +145,15 @@ class IdleCable:
 
 
 Command = SetPressure | SetValve | MoveCable | StopCable | IdleCable
+
+
+def valve_batch(commands: Iterable[SetValve]) -> dict[str, ValveState]:
+    """Merge valve commands queued in this order into one multi-line request.
+
+    Each line appears once, in the order it was first named, with the state it was given last
+    (what the board would show after the commands one by one). Pure; raises nothing.
+    """
+    states: dict[str, ValveState] = {}
+    for command in commands:
+        states[command.line] = command.state
+    return states

@@ -75,6 +75,7 @@ from jamming_control.modes.observation import (
     SetValve,
     StopCable,
     ValveState,
+    valve_batch,
 )
 from jamming_control.nodes.driver_base import LATCHED_QOS, run_node
 from jamming_interfaces.action import Grasp, Jam, Release, SetStiffness, ShapeLock
@@ -513,10 +514,10 @@ class ModeManagerNode(Node):
             request: Any = SetLinePressure.Request(setpoint_pa=float(command.setpoint_pa))
         else:
             batch += [queue.popleft() for _ in range(len(queue))]
-            states = {c.line: _VALVE_MSG[c.state] for c, _owner in batch
-                      if isinstance(c, SetValve)}
+            states = valve_batch(c for c, _owner in batch if isinstance(c, SetValve))
             client = self.valve_client
-            request = SetValveStates.Request(lines=list(states), states=list(states.values()))
+            request = SetValveStates.Request(
+                lines=list(states), states=[_VALVE_MSG[state] for state in states.values()])
         if not client.service_is_ready():
             self._failed_batch(batch, f'{client.srv_name} is not available')
             self._pump(key)
