@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
 import yaml
+from bag_helpers import definitions_of
 from jamming_control.bag.msgdefs import MessageDefinitionSource, parse_msg_dependencies
 from jamming_control.bag.qos import (
     DURATION_INFINITE,
@@ -21,22 +21,9 @@ from jamming_control.errors import BagFormatError, BagUsageError, MessageDefinit
 ROOT = Path(__file__).resolve().parents[3]
 
 
-def prefixes() -> list[Path]:
-    env = os.environ.get('AMENT_PREFIX_PATH')
-    if env:
-        return [Path(entry) for entry in env.split(os.pathsep) if entry]
-    return [ROOT / 'install' / 'jamming_interfaces', ROOT / '.venv']
-
-
 @pytest.fixture
 def source() -> MessageDefinitionSource:
-    found = MessageDefinitionSource(prefixes())
-    try:
-        found.share_dir('sensor_msgs')
-        found.share_dir('jamming_interfaces')
-    except MessageDefinitionError as exc:
-        pytest.skip(f'interfaces not installed: {exc}')
-    return found
+    return definitions_of('sensor_msgs', 'jamming_interfaces')
 
 
 SEP = '=' * 80

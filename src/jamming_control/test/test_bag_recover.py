@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import shutil
 import signal
-import struct
 import subprocess
 import sys
 import textwrap
@@ -13,12 +12,13 @@ from pathlib import Path
 
 import pytest
 import yaml
+from bag_helpers import cdr_string, definitions_of, prefixes
 from jamming_control.bag.msgdefs import MessageDefinitionSource
 from jamming_control.bag.qos import QosProfile
 from jamming_control.bag.reader import BagReader
 from jamming_control.bag.recover import recover_bag
 from jamming_control.bag.writer import BagWriter
-from jamming_control.errors import BagFormatError, MessageDefinitionError
+from jamming_control.errors import BagFormatError
 from mcap.reader import make_reader
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -27,26 +27,9 @@ STEP = 10_000_000  # 10 ms between messages
 PER_CHUNK = 10
 
 
-def prefixes() -> list[Path]:
-    env = os.environ.get('AMENT_PREFIX_PATH')
-    if env:
-        return [Path(entry) for entry in env.split(os.pathsep) if entry]
-    return [ROOT / 'install' / 'jamming_interfaces', ROOT / '.venv']
-
-
 @pytest.fixture
 def definitions() -> MessageDefinitionSource:
-    found = MessageDefinitionSource(prefixes())
-    try:
-        found.share_dir('std_msgs')
-    except MessageDefinitionError as exc:
-        pytest.skip(f'interfaces not installed: {exc}')
-    return found
-
-
-def cdr_string(text: str) -> bytes:
-    raw = text.encode() + b'\x00'
-    return b'\x00\x01\x00\x00' + struct.pack('<I', len(raw)) + raw
+    return definitions_of('std_msgs')
 
 
 def mcap_count(path: Path) -> tuple[int, int]:

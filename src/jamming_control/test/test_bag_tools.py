@@ -4,17 +4,17 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import struct
 from pathlib import Path
 from typing import Any
 
 import pytest
+from bag_helpers import definitions_of
 from jamming_control.bag.msgdefs import MessageDefinitionSource
 from jamming_control.bag.reader import BagReader
 from jamming_control.bag.tools import collect_plot_data, export_csv, format_info, info, plot
 from jamming_control.bag.writer import BagWriter, ExperimentMetadata
-from jamming_control.errors import BagFormatError, MessageDefinitionError
+from jamming_control.errors import BagFormatError
 from mcap_ros2._dynamic import serialize_dynamic
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -22,22 +22,9 @@ T0 = 1_700_000_000_000_000_000
 S = 1_000_000_000
 
 
-def prefixes() -> list[Path]:
-    env = os.environ.get('AMENT_PREFIX_PATH')
-    if env:
-        return [Path(entry) for entry in env.split(os.pathsep) if entry]
-    return [ROOT / 'install' / 'jamming_interfaces', ROOT / '.venv']
-
-
 @pytest.fixture
 def definitions() -> MessageDefinitionSource:
-    found = MessageDefinitionSource(prefixes())
-    try:
-        found.share_dir('jamming_interfaces')
-        found.share_dir('sensor_msgs')
-    except MessageDefinitionError as exc:
-        pytest.skip(f'interfaces not installed: {exc}')
-    return found
+    return definitions_of('jamming_interfaces', 'sensor_msgs')
 
 
 def cdr_fluid_pressure(sec: int, pressure: float) -> bytes:

@@ -5,29 +5,20 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import os
 import struct
 from pathlib import Path
 
 import pytest
-from jamming_control.bag.msgdefs import MessageDefinitionSource
+from bag_helpers import cdr_string, definitions_of
 from jamming_control.bag.qos import QosProfile
 from jamming_control.bag.writer import BagWriter, ExperimentMetadata
 from jamming_control.cli.bag_verbs import build_parser, replay_parameters, run
-from jamming_control.errors import MessageDefinitionError
 from mcap.reader import make_reader
 
 ROOT = Path(__file__).resolve().parents[3]
 T0 = 1_700_000_000_000_000_000
 MS = 1_000_000
 COUNT = 40
-
-
-def prefixes() -> list[Path]:
-    env = os.environ.get('AMENT_PREFIX_PATH')
-    if env:
-        return [Path(entry) for entry in env.split(os.pathsep) if entry]
-    return [ROOT / 'install' / 'jamming_interfaces', ROOT / '.venv']
 
 
 def cdr_fluid_pressure(sec: int, nanosec: int, frame: str, pressure: float, variance: float
@@ -40,22 +31,13 @@ def cdr_fluid_pressure(sec: int, nanosec: int, frame: str, pressure: float, vari
     return b'\x00\x01\x00\x00' + body
 
 
-def cdr_string(text: str) -> bytes:
-    raw = text.encode() + b'\x00'
-    return b'\x00\x01\x00\x00' + struct.pack('<I', len(raw)) + raw
-
-
 def absolute_pressure(index: int) -> float:
     return 101325.0 - 1000.0 * index
 
 
 @pytest.fixture
 def bag(tmp_path: Path) -> Path:
-    definitions = MessageDefinitionSource(prefixes())
-    try:
-        definitions.share_dir('sensor_msgs')
-    except MessageDefinitionError as exc:
-        pytest.skip(f'interfaces not installed: {exc}')
+    definitions = definitions_of('sensor_msgs')
     path = tmp_path / 'grasp'
     experiment = ExperimentMetadata(git_revision='0123abc', operator_note='pinch on sponge')
     with BagWriter(path, definitions=definitions, experiment=experiment) as writer:

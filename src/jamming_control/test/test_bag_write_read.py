@@ -10,6 +10,7 @@ from typing import IO, Any
 
 import pytest
 import yaml
+from bag_helpers import cdr_string, definitions_of
 from jamming_control.bag.msgdefs import MessageDefinitionSource
 from jamming_control.bag.qos import QosProfile
 from jamming_control.bag.reader import BagReader
@@ -18,7 +19,6 @@ from jamming_control.errors import (
     BagFormatError,
     BagUsageError,
     BagWriteError,
-    MessageDefinitionError,
 )
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -27,27 +27,9 @@ ROOT = Path(__file__).resolve().parents[3]
 T0 = 1_700_000_000_000_000_000
 
 
-def prefixes() -> list[Path]:
-    env = os.environ.get('AMENT_PREFIX_PATH')
-    if env:
-        return [Path(entry) for entry in env.split(os.pathsep) if entry]
-    return [ROOT / 'install' / 'jamming_interfaces', ROOT / '.venv']
-
-
 @pytest.fixture
 def definitions() -> MessageDefinitionSource:
-    found = MessageDefinitionSource(prefixes())
-    try:
-        found.share_dir('sensor_msgs')
-    except MessageDefinitionError as exc:
-        pytest.skip(f'interfaces not installed: {exc}')
-    return found
-
-
-def cdr_string(text: str) -> bytes:
-    """std_msgs/String, CDR little endian, built by hand."""
-    raw = text.encode() + b'\x00'
-    return b'\x00\x01\x00\x00' + struct.pack('<I', len(raw)) + raw
+    return definitions_of('sensor_msgs')
 
 
 def cdr_fluid_pressure(sec: int, nanosec: int, frame: str, pressure: float, variance: float
