@@ -44,7 +44,6 @@ from jamming_control.devices.units import (
 from jamming_control.errors import (
     CommandRejectedError,
     ConfigError,
-    DeviceTimeoutError,
     LimitError,
     NotConnectedError,
     ProtocolError,
@@ -326,36 +325,7 @@ class AlicatRegulator(SerialLink[RegulatorReading]):
 
     def _transaction(self, frame: bytes) -> bytes:
         """Send ``frame``, return one reply line (without CR). Lock held by the caller."""
-        port = self._port
-        if port is None:
-            raise self._not_connected('reconnecting')
-        self._count(commands=1)
-        try:
-            self._discard_stale(port)
-            port.timeout = self.command_timeout_s
-            port.write(frame)
-            line = port.read_until(codec.CR)
-        except SERIAL_LINK_ERRORS as exc:
-            self._lose(f'port error: {exc}')
-            raise NotConnectedError(
-                f'{self.name}: port lost during {frame!r} ({exc}); command rejected'
-            ) from exc
-        if not line.endswith(codec.CR):
-            self._count(timeouts=1)
-            self._consecutive_timeouts += 1
-            if line:
-                self._count(garbage_replies=1)
-            if self._consecutive_timeouts >= self.silence_limit:
-                self._lose(f'device silent for {self._consecutive_timeouts} commands')
-            if line:
-                raise ProtocolError(
-                    f'{self.name}: truncated reply {line!r} to {frame!r} (no CR within '
-                    f'{self.command_timeout_s} s)'
-                )
-            raise DeviceTimeoutError(
-                f'{self.name}: no reply to {frame!r} within {self.command_timeout_s} s'
-            )
-        self._consecutive_timeouts = 0
+        line = self._exchange(frame, codec.CR, repr(frame), 'CR')
         self._count(replies=1)
         return line[:-1]
 

@@ -26,7 +26,6 @@ from enum import Enum
 
 from jamming_control.devices import numato_codec as codec
 from jamming_control.devices.transport import (
-    SERIAL_LINK_ERRORS,
     Backoff,
     Clock,
     ConnectionState,
@@ -37,7 +36,6 @@ from jamming_control.errors import (
     ConfigError,
     DeviceError,
     DeviceTimeoutError,
-    NotConnectedError,
     ProtocolError,
 )
 
@@ -124,6 +122,8 @@ class ValveManifold(SerialLink[dict[str, LineReadback]]):
     :param relay_count: relays on the board (8, 16, 32 ...).
     :raises ConfigError: invalid configuration (no I/O in the constructor).
     """
+
+    DEVICE_WORD = 'board'
 
     def __init__(
         self,
@@ -316,35 +316,12 @@ class ValveManifold(SerialLink[dict[str, LineReadback]]):
 
     def _command(self, text: str) -> str:
         """Send one command, return its value line. Lock held by the caller."""
-        port = self._port_or_raise()
-        frame = codec.encode(text)
-        self._count(commands=1)
         try:
-            if self._needs_resync:
-                self._resync(port)
-            self._discard_stale(port)
-            port.timeout = self.command_timeout_s
-            port.write(frame)
-            raw = port.read_until(codec.PROMPT)
-        except SERIAL_LINK_ERRORS as exc:
-            self._lose(f'port error: {exc}')
-            raise NotConnectedError(
-                f'{self.name}: port lost during {text!r} ({exc}); command rejected'
-            ) from exc
-        if not raw.endswith(codec.PROMPT):
+            raw = self._exchange(codec.encode(text), codec.PROMPT, repr(text), 'prompt',
+                                 self._resync if self._needs_resync else None)
+        except (DeviceTimeoutError, ProtocolError):
             self._needs_resync = True
-            self._count(timeouts=1)
-            self._consecutive_timeouts += 1
-            if raw:
-                self._count(garbage_replies=1)
-            if self._consecutive_timeouts >= self.silence_limit:
-                self._lose(f'board silent for {self._consecutive_timeouts} commands')
-            if raw:
-                raise ProtocolError(f'{self.name}: truncated reply {raw!r} to {text!r}')
-            raise DeviceTimeoutError(
-                f'{self.name}: no reply to {text!r} within {self.command_timeout_s} s'
-            )
-        self._consecutive_timeouts = 0
+            raise
         try:
             reply = codec.parse_reply(text, raw)
         except ProtocolError as exc:

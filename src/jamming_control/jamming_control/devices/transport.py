@@ -231,6 +231,12 @@ class SerialLink(Generic[Probe]):
     #: Errors of the first exchange that leave the link LOST rather than CONNECTED.
     PROBE_ERRORS: tuple[type[Exception], ...] = (DeviceTimeoutError, ProtocolError,
                                                  CommandRejectedError, NotConnectedError)
+    #: What the device is called in "... silent for N commands".
+    DEVICE_WORD = 'device'
+    #: Set by the subclass: reply timeout per command (s) and the timeouts in a row that lose
+    #: the link.
+    command_timeout_s: float
+    silence_limit: int
 
     def __init__(self, opener: Callable[[], SerialPort], *, name: str,
                  backoff: Backoff | None, clock: Clock) -> None:
@@ -301,6 +307,51 @@ class SerialLink(Generic[Probe]):
         if stale:
             port.reset_input_buffer()
             self._count(stale_bytes_discarded=stale)
+
+    def _exchange(self, frame: bytes, terminator: bytes, shown: str, terminator_name: str,
+                  before: Callable[[SerialPort], None] | None = None) -> bytes:
+        """Write ``frame``, read the reply up to ``terminator``; return it with the terminator.
+
+        Lock held by the caller. ``shown`` names the command in errors, ``before`` runs on the
+        port first (a resync). Counts the command and its reply.
+
+        :raises NotConnectedError: no port, or a port error (the link is then LOST).
+        :raises DeviceTimeoutError: nothing within ``command_timeout_s``; ``silence_limit`` of
+            them in a row lose the link.
+        :raises ProtocolError: a reply cut off before ``terminator`` (counted as garbage and as
+            a timeout).
+        """
+        port = self._port_or_raise()
+        self._count(commands=1)
+        try:
+            if before is not None:
+                before(port)
+            self._discard_stale(port)
+            port.timeout = self.command_timeout_s
+            port.write(frame)
+            reply = port.read_until(terminator)
+        except SERIAL_LINK_ERRORS as exc:
+            self._lose(f'port error: {exc}')
+            raise NotConnectedError(
+                f'{self.name}: port lost during {shown} ({exc}); command rejected'
+            ) from exc
+        if not reply.endswith(terminator):
+            self._count(timeouts=1)
+            self._consecutive_timeouts += 1
+            if reply:
+                self._count(garbage_replies=1)
+            if self._consecutive_timeouts >= self.silence_limit:
+                self._lose(f'{self.DEVICE_WORD} silent for {self._consecutive_timeouts} commands')
+            if reply:
+                raise ProtocolError(
+                    f'{self.name}: truncated reply {reply!r} to {shown} (no {terminator_name} '
+                    f'within {self.command_timeout_s} s)'
+                )
+            raise DeviceTimeoutError(
+                f'{self.name}: no reply to {shown} within {self.command_timeout_s} s'
+            )
+        self._consecutive_timeouts = 0
+        return reply
 
     def _drop_port(self) -> None:
         port, self._port = self._port, None
