@@ -7,7 +7,7 @@ revolutions per turnbuckle revolution.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 NODE = 'turnbuckles'
@@ -27,8 +27,12 @@ def wait_active(probe: Any) -> None:
         f'{NODE} never reported CONNECTED: {[r.state for r in reports]}')
 
 
-def start_turnbuckles(channel: str, ros_run: Callable[..., Any], probe: Any) -> Any:
-    """Start turnbuckle_node on the SLCAN pty ``channel``; return its process once active."""
+def start_turnbuckles(channel: str, ros_run: Callable[..., Any], probe: Any,
+                      extra: Sequence[str] = ()) -> Any:
+    """Start turnbuckle_node on the SLCAN pty ``channel``; return its process once active.
+
+    ``extra`` are more ``-p name:=value`` arguments (they override the ones here).
+    """
     args = ['--ros-args', '-r', f'__node:={NODE}', '-p', 'autostart:=true',
             '-p', 'can_interface:=slcan', '-p', f'can_channel:={channel}',
             '-p', 'slcan_sleep_after_open_s:=0.0', '-p', 'poll_rate_hz:=50.0',
@@ -43,6 +47,7 @@ def start_turnbuckles(channel: str, ros_run: Callable[..., Any], probe: Any) -> 
                  # The emulator's default rotor needs more than the current of the 40 N tension
                  # limit to follow a 4 mm/s ramp.
                  '-p', f'fingers.{name}.current_limit_a:=10.0']
+    args += list(extra)
     process = ros_run('jamming_control', 'turnbuckle_node', *args, name=NODE)
     probe.wait_for_node(NODE, process=process)
     wait_active(probe)

@@ -85,3 +85,37 @@ def test_a_dropped_axis_is_reported_silent_and_the_safe_state_is_idle(
     drives.drop_node(1, dropped=False)
     assert ros_probe.wait_until(
         lambda: connections[-1].state == Connection.STATE_CONNECTED, 10.0)
+
+
+def test_two_idle_fingers_given_targets_together_arm_at_the_same_heartbeat(
+        bus: tuple[ODriveEmulator, PtyServer], ros_run: Callable[..., Any],
+        ros_probe: Any) -> None:
+    from jamming_interfaces.msg import CableState, CableTarget
+
+    drives, server = bus
+    # Heartbeats every 0.4 s: arming one axis after the other would confirm the second at
+    # least one heartbeat (0.4 s) after the first; arming both at once confirms both at the
+    # same heartbeat (the emulator sends both axes' heartbeats in the same tick).
+    for node_id in (0, 1):
+        drives.axis(node_id).heartbeat_period_s = 0.4
+    start_turnbuckles(server.path, ros_run, ros_probe,
+                      ['-p', 'heartbeat_timeout_s:=1.5', '-p', 'confirm_timeout_s:=2.0'])
+    states = ros_probe.collect(CableState, f'/{NODE}/cable_states')
+    publisher = ros_probe.node.create_publisher(CableTarget, f'/{NODE}/cable_target', 10)
+    assert ros_probe.wait_until(lambda: publisher.get_subscription_count() >= 1, 10.0)
+    ros_probe.spin(0.5)  # every subscription of the node matched too
+    for finger in ('left', 'right'):
+        publisher.publish(CableTarget(finger=finger, mode=CableTarget.MODE_TRAVEL,
+                                      target_travel_m=0.0, max_speed_m_s=0.004))
+
+    def first_armed(finger: str) -> float | None:
+        for state in list(states):
+            if state.finger == finger and state.axis_state == CableState.AXIS_CLOSED_LOOP_CONTROL:
+                return float(state.header.stamp.sec + state.header.stamp.nanosec * 1e-9)
+        return None
+
+    assert ros_probe.wait_until(
+        lambda: first_armed('left') is not None and first_armed('right') is not None, 10.0)
+    left, right = first_armed('left'), first_armed('right')
+    assert left is not None and right is not None
+    assert abs(left - right) < 0.2, (left, right)

@@ -384,11 +384,12 @@ def connection_code(state: ConnectionState) -> int:
 
 
 def run_node(factory: Callable[[], DriverNode | Any], args: list[str] | None = None,
-             multithreaded: bool = False) -> int:
+             multithreaded: bool = False, threads: int | None = None) -> int:
     """Jazzy main(): init, spin, and on exit put a driver into its safe state; return exit code.
 
     ``multithreaded`` spins a MultiThreadedExecutor (nodes with long-running action callbacks in a
-    reentrant group); the default single-threaded executor serialises every callback.
+    reentrant group) with ``threads`` threads (default: one per CPU); the default
+    single-threaded executor serialises every callback.
     A parameter ROS refuses at start-up (out of range, wrong type) ends the process with one log
     line naming the parameter and exit code 2.
     """
@@ -397,7 +398,8 @@ def run_node(factory: Callable[[], DriverNode | Any], args: list[str] | None = N
     code = 0
     try:
         node = factory()
-        executor = MultiThreadedExecutor() if multithreaded else SingleThreadedExecutor()
+        executor = (MultiThreadedExecutor(num_threads=threads) if multithreaded
+                    else SingleThreadedExecutor())
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

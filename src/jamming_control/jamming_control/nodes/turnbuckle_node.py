@@ -113,10 +113,15 @@ class TurnbuckleNode(DriverNode):
         self._last_poll = time.monotonic()
         self.joint_pub = self.create_lifecycle_publisher(JointState, '~/joint_states', 10)
         self.cable_pub = self.create_lifecycle_publisher(CableState, '~/cable_states', 10)
-        # Its own callback group: arming an axis waits for a heartbeat (up to
-        # confirm_timeout_s), which must not stall the polling timer and the published states.
-        self.create_subscription(CableTarget, '~/cable_target', self._on_target, 10,
-                                 callback_group=MutuallyExclusiveCallbackGroup())
+        # One subscription per finger, each in a callback group of its own. Arming an axis
+        # waits for a heartbeat (up to confirm_timeout_s): that must not stall the polling
+        # timer, nor the other fingers, which arm at the same time. A finger's targets are
+        # applied in the order they came. The first finger's subscription also refuses the
+        # targets for a finger that does not exist.
+        for index, name in enumerate(self.fingers):
+            self.create_subscription(CableTarget, '~/cable_target',
+                                     self._targets_of(name, unknown_too=index == 0), 10,
+                                     callback_group=MutuallyExclusiveCallbackGroup())
         self.create_service(Trigger, '~/estop', self._on_estop)
         self.create_service(Trigger, '~/clear_errors', self._on_clear_errors)
         self.action_server = ActionServer(
@@ -414,6 +419,13 @@ class TurnbuckleNode(DriverNode):
             raise ConfigError(f"unknown finger '{name}': known fingers are "
                               f"{', '.join(self.fingers)}") from None
 
+    def _targets_of(self, name: str, *, unknown_too: bool) -> Any:
+        def on_target(msg: CableTarget) -> None:
+            if msg.finger == name or (unknown_too and msg.finger not in self.fingers):
+                self._on_target(msg)
+
+        return on_target
+
     def _on_target(self, msg: CableTarget) -> None:
         def apply() -> str:
             if msg.mode == CableTarget.MODE_TRAVEL:
@@ -576,7 +588,8 @@ class TurnbuckleNode(DriverNode):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run jamming_control turnbuckle_node``."""
-    return run_node(TurnbuckleNode, args, multithreaded=True)
+    # Threads for the polling timer, one arming finger each, move_cable goals and services.
+    return run_node(TurnbuckleNode, args, multithreaded=True, threads=6)
 
 
 if __name__ == '__main__':
