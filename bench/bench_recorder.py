@@ -108,10 +108,15 @@ def large_payloads() -> tuple[Any, list[bytes]]:
     return UInt8MultiArray, out
 
 
+def _stat_cpu_seconds(stat: str) -> float:
+    """User + system CPU time of a ``/proc/.../stat`` line, s."""
+    fields = stat.rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
 def cpu_seconds(pid: int) -> float:
     """User + system CPU time of every thread of process ``pid`` so far, s."""
-    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    return _stat_cpu_seconds(Path(f'/proc/{pid}/stat').read_text())
 
 
 def thread_cpu_seconds(pid: int) -> dict[str, float]:
@@ -125,9 +130,7 @@ def thread_cpu_seconds(pid: int) -> dict[str, float]:
         name = text[text.index('(') + 1:text.rindex(')')]
         name = 'middleware (dds.*)' if name.startswith('dds.') else (
             'Python (executor)' if name == 'recorder' else name)
-        fields = text.rsplit(')', 1)[1].split()
-        out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / os.sysconf(
-            'SC_CLK_TCK')
+        out[name] = out.get(name, 0.0) + _stat_cpu_seconds(text)
     return out
 
 

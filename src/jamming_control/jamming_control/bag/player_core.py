@@ -283,10 +283,8 @@ class Scheduler:
         would make the message's own clock (at exactly its log time) go backwards. Thread-safe.
         """
         with self._lock:
-            if self._bag_start is None:
-                return None
-            position = self._position(self._clock.now_ns())
-            if self._pending is not None and not self._finished:
+            position = self.position_ns()
+            if position is not None and self._pending is not None and not self._finished:
                 position = min(position, self._pending.log_time_ns - 1)
             return position
 

@@ -493,14 +493,15 @@ class ModeManagerNode(Node):
         together in the next ``set_states`` call, one board transaction; a line named twice
         takes its last state.
         """
+        keys: dict[str, None] = {}  # the devices given commands, in order
         for command in commands:
             if isinstance(command, MoveCable | StopCable | IdleCable):
                 self._publish_cable(command)
                 continue
             key = command.regulator if isinstance(command, SetPressure) else 'valves'
             self.queues.setdefault(key, deque()).append((command, owner))
-        for key in dict.fromkeys(c.regulator if isinstance(c, SetPressure) else 'valves'
-                                 for c in commands if isinstance(c, SetPressure | SetValve)):
+            keys[key] = None
+        for key in keys:
             self._pump(key)
 
     def _pump(self, key: str) -> None:
@@ -513,7 +514,8 @@ class ModeManagerNode(Node):
             client = self.pressure_clients[command.regulator]
             request: Any = SetLinePressure.Request(setpoint_pa=float(command.setpoint_pa))
         else:
-            batch += [queue.popleft() for _ in range(len(queue))]
+            batch += queue
+            queue.clear()
             states = valve_batch(c for c, _owner in batch if isinstance(c, SetValve))
             client = self.valve_client
             request = SetValveStates.Request(

@@ -209,8 +209,7 @@ class ValveNode(DriverNode):
                                   '(PRESSURIZE), 2 (HOLD) or 3 (VENT)')
         readback = self.driver.set_states(
             {line: FROM_MSG[state] for line, state in requested.items()})
-        self.readback.update(readback)
-        self._publish(dict(self.readback))
+        self._publish(readback)
         return [TO_MSG[readback[line].state] for line in requested]
 
     # ---------------------------------------------------------------- publishing
