@@ -1,4 +1,4 @@
-"""Online leak estimation of a held line (pure; for the mode manager's monitor, not yet wired).
+"""Online leak estimation of a held line (pure; the mode manager's hold monitor uses it).
 
 :class:`LeakEstimator` takes the chamber sensor (and the regulator reading) of one line while it
 holds, and estimates the pressure decay rate by least squares over a sliding window
@@ -16,6 +16,10 @@ The cause is told apart with the regulator's own sensor: with the inlet open (PR
 chamber drifting while the regulator reading holds its setpoint is a leak larger than the inlet
 can feed, and a regulator reading that drifts with it is a regulator that stopped regulating;
 on HOLD (inlet closed) the regulator is not connected to the chamber and any decay is a leak.
+With the inlet open and the line's calibration (its inlet time constant ``V / G_in`` and the
+settled regulator-minus-chamber offset), the leak the regulator feeds is estimated from the
+difference of the two sensors (:meth:`LeakEstimator._assess_fed`), and a regulator short of its
+setpoint is a regulator that stopped (not a leak).
 
 Units: s, gauge Pa, Pa/s. Not thread-safe (one per line, fed from one thread).
 """
@@ -84,20 +88,43 @@ class LeakEstimator:
         slope = sum((p[0] - mt) * (p[1] - my) for p in pts) / stt
         return slope, math.sqrt(stt / n)
 
+    def _edges_loss(self, sign: float) -> tuple[float, float]:
+        """(|p| lost per second between the window's edges, their time apart), edges = 10 %."""
+        t0, t1 = self._samples[0][0], self._samples[-1][0]
+        edge = 0.1 * (t1 - t0)
+        first = [(s[0], s[1]) for s in self._samples if s[0] <= t0 + edge]
+        last = [(s[0], s[1]) for s in self._samples if s[0] >= t1 - edge]
+        ta = sum(x[0] for x in first) / len(first)
+        tb = sum(x[0] for x in last) / len(last)
+        pa = sign * sum(x[1] for x in first) / len(first)
+        pb = sign * sum(x[1] for x in last) / len(last)
+        if tb <= ta:
+            return 0.0, 0.0
+        return -(pb - pa) / (tb - ta), tb - ta
+
     def assess(self, baseline_rate_pa_s: float, baseline_pressure_pa: float, lose_pa: float,
                warn_factor: float = 3.0, fault_horizon_s: float = 60.0,
-               inlet_open: bool = False) -> LeakAssessment:
-        """Assess the window. ``lose_pa``: |p| below which the hold is lost (Pa, > 0)."""
+               inlet_open: bool = False, inlet_time_constant_s: float | None = None,
+               regulator_offset_pa: float = 0.0,
+               setpoint_pa: float = math.nan) -> LeakAssessment:
+        """Assess the window. ``lose_pa``: |p| below which the hold is lost (Pa, > 0).
+
+        With ``inlet_open`` and ``inlet_time_constant_s`` (``V / G_in`` of a calibration) the
+        fed estimate is used (see :meth:`_assess_fed`); otherwise the decay of the chamber.
+        """
         if not self._samples:
             return LeakAssessment(OK, 0.0, 0.0, math.inf, '', False, f'{self.line}: no samples')
         p_now = self._samples[-1][1]
+        scale = abs(p_now) / abs(baseline_pressure_pa) if baseline_pressure_pa else 1.0
+        baseline = max(baseline_rate_pa_s, 0.0) * scale
+        if inlet_open and inlet_time_constant_s is not None:
+            return self._assess_fed(baseline, lose_pa, warn_factor, fault_horizon_s,
+                                    inlet_time_constant_s, regulator_offset_pa, setpoint_pa)
         slope, _ = self._slope(1)
         span = self._samples[-1][0] - self._samples[0][0]
         toward_ambient = slope if p_now < 0.0 else -slope  # |p| lost per second
         rate = max(toward_ambient, 0.0)
         resolved = abs(slope) * span >= 3.0 * self.resolution_pa and span >= 0.5 * self.window_s
-        scale = abs(p_now) / abs(baseline_pressure_pa) if baseline_pressure_pa else 1.0
-        baseline = max(baseline_rate_pa_s, 0.0) * scale
         if not resolved or rate <= warn_factor * baseline:
             return LeakAssessment(OK, rate, baseline, math.inf, '', resolved,
                                   f'{self.line}: leak {rate:.3g} Pa/s (baseline {baseline:.3g})')
@@ -108,15 +135,83 @@ class LeakEstimator:
             reg_slope, _ = self._slope(2)
             if abs(reg_slope) * span >= 3.0 * self.resolution_pa:
                 cause = 'regulator'
-        what = ('the regulator stopped regulating (its own reading drifts with the chamber)'
-                if cause == 'regulator' else 'leak')
+        return self._judged(rate, baseline, time_to_lose, cause, lose_pa, fault_horizon_s)
+
+    def _judged(self, rate: float, baseline: float, time_to_lose: float, cause: str,
+                lose_pa: float, fault_horizon_s: float, detail: str = '') -> LeakAssessment:
+        why = detail or 'its own reading drifts with the chamber'
+        what = (f'the regulator stopped regulating ({why}): the chamber loses'
+                if cause == 'regulator' else 'leak of')
+        times = f'{rate / max(baseline, 1e-9):.1f} x' if baseline > 0.0 else 'no'
         if time_to_lose <= fault_horizon_s:
             return LeakAssessment(
                 FAULT, rate, baseline, time_to_lose, cause, True,
-                f'{self.line}: {what} of {rate:.3g} Pa/s ({rate / max(baseline, 1e-9):.1f} x '
-                f'baseline {baseline:.3g} Pa/s) loses the hold (|p| < {lose_pa:.0f} Pa) in '
-                f'{max(time_to_lose, 0.0):.0f} s')
+                f'{self.line}: {what} {rate:.3g} Pa/s ({times} baseline {baseline:.3g} Pa/s) '
+                f'loses the hold (|p| < {lose_pa:.0f} Pa) in {max(time_to_lose, 0.0):.0f} s')
+        lost = ('the regulator keeps it above the lose level' if math.isinf(time_to_lose)
+                else f'hold lost in {time_to_lose:.0f} s at this rate')
         return LeakAssessment(
             WARN, rate, baseline, time_to_lose, cause, True,
-            f'{self.line}: {what} of {rate:.3g} Pa/s, {rate / max(baseline, 1e-9):.1f} x '
-            f'baseline {baseline:.3g} Pa/s; hold lost in {time_to_lose:.0f} s at this rate')
+            f'{self.line}: {what} {rate:.3g} Pa/s, {times} baseline {baseline:.3g} Pa/s; '
+            f'{lost}')
+
+    def _assess_fed(self, baseline: float, lose_pa: float, warn_factor: float,
+                    fault_horizon_s: float, tau_in: float, offset_pa: float,
+                    setpoint_pa: float) -> LeakAssessment:
+        """The leak of a line held with its inlet open (the regulator feeds the leak).
+
+        Chamber mass balance in magnitudes (s = sign of the hold): ``d|p|/dt = (|p_r| - |p|) /
+        tau_in - R``, R = ``G_leak |p| / V`` the leak rate (what the line would lose per second
+        with its inlet closed). Over the window: ``R = baseline + (mean(|p_r| - |p|) -
+        s offset) / tau_in + loss``, ``offset`` the calibrated settled regulator-minus-chamber
+        difference (it holds the baseline leak's share and the sensors' relative bias) and
+        ``loss`` the |p| lost per second between the window's edges. Resolved once the window
+        is full; a rate counts over ``max(warn_factor x baseline, baseline + 3 counts /
+        tau_in)``. The hold is lost only if the fed equilibrium ``|p_r| / (1 + G_leak/G_in)``
+        (``G_leak/G_in = R tau_in / |p|``) is under ``lose_pa``: after ``tau ln((|p| - |p_ss|)
+        / (lose_pa - |p_ss|))``, ``tau = tau_in / (1 + G_leak/G_in)``; else never. A regulator
+        whose own reading is more than ``max(3 counts, 2 %)`` off ``setpoint_pa``, away from
+        it toward ambient, stopped regulating: cause 'regulator', the rate is the chamber's
+        loss and the time its linear extrapolation.
+        """
+        samples = [s for s in self._samples if math.isfinite(s[2])]
+        p_now = self._samples[-1][1]
+        sign = -1.0 if (setpoint_pa < 0.0 if math.isfinite(setpoint_pa) else p_now < 0.0) \
+            else 1.0
+        span = self._samples[-1][0] - self._samples[0][0]
+        floor = 3.0 * self.resolution_pa / tau_in
+        if len(samples) < 3 or span < 0.9 * self.window_s:
+            return LeakAssessment(OK, 0.0, baseline, math.inf, '', False,
+                                  f'{self.line}: leak not resolved yet (window filling, '
+                                  f'baseline {baseline:.3g} Pa/s)')
+        loss, _ = self._edges_loss(sign)
+        reg_now = samples[-1][2]
+        if math.isfinite(setpoint_pa):
+            off = sign * (setpoint_pa - reg_now)  # > 0: the regulator is short of its setpoint
+            band = max(3.0 * self.resolution_pa, 0.02 * abs(setpoint_pa))
+            if off > band:
+                rate = max(loss, 0.0)
+                margin = abs(p_now) - lose_pa
+                time_to_lose = margin / rate if rate > 0.0 else math.inf
+                detail = (f'its own reading {reg_now / 1000.0:.1f} kPa is {off / 1000.0:.1f} kPa '
+                          f'short of its {setpoint_pa / 1000.0:.1f} kPa setpoint and the chamber '
+                          'follows; not a leak: check the regulator and its supply')
+                return self._judged(rate, baseline, time_to_lose, 'regulator', lose_pa,
+                                    fault_horizon_s, detail)
+        diff = sum(sign * (s[2] - s[1]) for s in samples) / len(samples)
+        rate = max(baseline + (diff - sign * offset_pa) / tau_in + loss, 0.0)
+        if rate <= max(warn_factor * baseline, baseline + floor):
+            return LeakAssessment(OK, rate, baseline, math.inf, '', True,
+                                  f'{self.line}: leak {rate:.3g} Pa/s (baseline {baseline:.3g}, '
+                                  f'fed by the open inlet)')
+        p_abs = abs(p_now)
+        ratio = rate * tau_in / p_abs if p_abs > 0.0 else math.inf  # G_leak / G_in
+        settled = abs(reg_now) / (1.0 + ratio)
+        if settled >= lose_pa:
+            time_to_lose = math.inf
+        elif p_abs <= lose_pa:
+            time_to_lose = 0.0
+        else:
+            time_to_lose = tau_in / (1.0 + ratio) * math.log(
+                (p_abs - settled) / (lose_pa - settled))
+        return self._judged(rate, baseline, time_to_lose, 'leak', lose_pa, fault_horizon_s)

@@ -18,6 +18,7 @@ from jamming_control.modes.behaviours.base import (
     _select_fingers,
     _vacuum_for_lines,
 )
+from jamming_control.modes.calibrated_timing import pump_timeout_s, vent_timeout_s
 from jamming_control.modes.machine import Mode
 
 
@@ -25,7 +26,10 @@ class JamBehaviour(Behaviour):
     """Jam (pump down) or unjam (vent) fingers' jamming lines and wait until reached.
 
     Phases: ``pump_down`` (or ``vent``). Success leaves JAMMED with the lines held at the target
-    (or SOFT). Failure (timeout) puts the lines on HOLD and leaves HOLD.
+    (or SOFT). Failure (timeout) puts the lines on HOLD and leaves HOLD. The default timeout
+    (``timeout_s`` 0) is ``behaviour.jam_timeout_s`` / ``vent_timeout_s``, or on a calibrated
+    rig the one its measured time constants predict
+    (:mod:`jamming_control.modes.calibrated_timing`).
     """
 
     def __init__(
@@ -50,7 +54,12 @@ class JamBehaviour(Behaviour):
         self.tolerance_pa = _positive(
             _or_default(tolerance_pa, defaults.jam_tolerance_pa, 'tolerance_pa'),
             'tolerance_pa', 'Pa')
-        default_timeout = defaults.vent_timeout_s if unjam else defaults.jam_timeout_s
+        # A calibrated rig predicts the default from the lines' measured time constants.
+        nominal = defaults.vent_timeout_s if unjam else defaults.jam_timeout_s
+        default_timeout = (
+            vent_timeout_s(rig, lines, nominal) if unjam or
+            abs(self.vacuum_pa) <= defaults.vent_threshold_pa else
+            pump_timeout_s(rig, lines, self.vacuum_pa, self.tolerance_pa, nominal))
         self.timeout_s = _positive(_or_default(timeout_s, default_timeout, 'timeout_s'),
                                    'timeout_s')
 

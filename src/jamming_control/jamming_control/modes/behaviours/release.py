@@ -11,6 +11,7 @@ from jamming_control.modes.behaviours.base import (
     _positive,
     _Script,
 )
+from jamming_control.modes.calibrated_timing import release_timeout_s
 from jamming_control.modes.machine import Mode
 from jamming_control.modes.observation import (
     CableMode,
@@ -36,8 +37,10 @@ class ReleaseBehaviour(Behaviour):
                  timeout_s: float = 0.0) -> None:
         super().__init__(rig, tuple(rig.lines), tuple(rig.fingers))
         self.keep_vacuum = keep_vacuum
-        self.timeout_s = _positive(
-            _or_default(timeout_s, rig.behaviour.release_timeout_s, 'timeout_s'), 'timeout_s')
+        # Calibrated rig: never shorter than nominal, longer if its lines vent slower.
+        self.timeout_s = _positive(_or_default(
+            timeout_s, release_timeout_s(rig, rig.behaviour.release_timeout_s), 'timeout_s'),
+            'timeout_s')
         self._skipped: list[str] = []
 
     def _script(self) -> _Script:

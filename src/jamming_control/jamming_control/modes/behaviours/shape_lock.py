@@ -18,6 +18,7 @@ from jamming_control.modes.behaviours.base import (
     _Script,
     _vacuum_for_lines,
 )
+from jamming_control.modes.calibrated_timing import pump_timeout_s, vent_timeout_s
 from jamming_control.modes.machine import Mode
 
 
@@ -26,7 +27,10 @@ class ShapeLockBehaviour(Behaviour):
 
     Phases: ``pressurize``, ``settle``, ``jam``, ``vent_actuator`` (lock) or ``release``
     (unlock). Success leaves LOCKED with the jamming line held (or SOFT). ``timeout_s`` applies to
-    each phase.
+    each phase. Its default (0) is ``behaviour.lock_timeout_s`` for every phase, or on a
+    calibrated rig each phase's own timeout predicted from the measured time constants of the
+    lines it drives (``phase_timeouts_s``; :mod:`jamming_control.modes.calibrated_timing`);
+    ``timeout_s`` is then the longest of them.
     """
 
     def __init__(
@@ -69,46 +73,58 @@ class ShapeLockBehaviour(Behaviour):
         self.tolerance_pa = _positive(
             _or_default(tolerance_pa, defaults.lock_tolerance_pa, 'tolerance_pa'),
             'tolerance_pa', 'Pa')
-        self.timeout_s = _positive(_or_default(timeout_s, defaults.lock_timeout_s, 'timeout_s'),
-                                   'timeout_s')
+        nominal = defaults.lock_timeout_s
+        act, jam = lock.pressure_line, lock.jamming_line
+        self.phase_timeouts_s: dict[str, float] = {
+            'pressurize': pump_timeout_s(rig, (act,), pressure, self.tolerance_pa, nominal),
+            'jam': pump_timeout_s(rig, (jam,), self.vacuum_pa, self.tolerance_pa, nominal),
+            'vent_actuator': vent_timeout_s(rig, (act,), nominal),
+            'release': vent_timeout_s(rig, (jam, act), nominal),
+        }
+        if _or_default(timeout_s, 0.0, 'timeout_s') != 0.0:
+            given = _positive(timeout_s, 'timeout_s')
+            self.phase_timeouts_s = dict.fromkeys(self.phase_timeouts_s, given)
+        self.timeout_s = max(self.phase_timeouts_s.values())
 
     def _script(self) -> _Script:
         act, jam = self.actuator_line, self.jamming_line
         if self.unlock:
             self._enter('release')
             self._vent((jam, act))
+            timeout = self.phase_timeouts_s['release']
             while not self._vented((jam, act)):
-                if self._phase_elapsed >= self.timeout_s:
-                    return self._failure(self._vent_timeout((jam, act), self.timeout_s),
-                                         hold=True)
+                if self._phase_elapsed >= timeout:
+                    return self._failure(self._vent_timeout((jam, act), timeout), hold=True)
                 yield
             return Outcome(True, f'shape unlocked: {jam} and {act} vented', Mode.SOFT,
                            values=self._values())
         self._enter('pressurize')
         self._vent((jam,))
         self._pump((act,), self.actuator_pressure_pa)
+        timeout = self.phase_timeouts_s['pressurize']
         while not self._reached((act,), self.actuator_pressure_pa, self.tolerance_pa):
-            if self._phase_elapsed >= self.timeout_s:
+            if self._phase_elapsed >= timeout:
                 return self._failure(self._pressure_timeout(
-                    (act,), self.actuator_pressure_pa, self.tolerance_pa, self.timeout_s),
-                    hold=True)
+                    (act,), self.actuator_pressure_pa, self.tolerance_pa, timeout), hold=True)
             yield
         self._enter('settle')
         while self._phase_elapsed < self.settle_time_s:
             yield
         self._enter('jam')
         self._pump((jam,), self.vacuum_pa)
+        timeout = self.phase_timeouts_s['jam']
         while not self._reached((jam,), self.vacuum_pa, self.tolerance_pa):
-            if self._phase_elapsed >= self.timeout_s:
+            if self._phase_elapsed >= timeout:
                 return self._failure(self._pressure_timeout(
-                    (jam,), self.vacuum_pa, self.tolerance_pa, self.timeout_s), hold=True)
+                    (jam,), self.vacuum_pa, self.tolerance_pa, timeout), hold=True)
             yield
         self._enter('vent_actuator')
         self._set_holds({jam: self.vacuum_pa})
         self._vent((act,))
+        timeout = self.phase_timeouts_s['vent_actuator']
         while not self._vented((act,)):
-            if self._phase_elapsed >= self.timeout_s:
-                return self._failure(self._vent_timeout((act,), self.timeout_s), hold=True)
+            if self._phase_elapsed >= timeout:
+                return self._failure(self._vent_timeout((act,), timeout), hold=True)
             yield
         return Outcome(True, f'shape locked: {jam} at {_kpa(self.vacuum_pa)}, {act} vented',
                        Mode.LOCKED, values=self._values(),
