@@ -15,8 +15,9 @@ it (``Finger.vacuum_for_stiffness``), never shallower than ``behaviour.jammed_th
   for);
 - a calibrated line: the line reads within ``behaviour.hold_band_pa`` of the goal's vacuum
   and at or below the jammed threshold (the pinch holds the line from the tension phase on, and
-  the hold monitor faults a held line outside that band), and the calibrated first-order model (:class:`~jamming_control.modes.calibrated_timing.LineTiming`, from the
-  present reading toward where the chamber settles) says it is at ``required_pa`` by the time
+  the hold monitor faults a held line outside that band), and the calibrated first-order
+  model (:class:`~jamming_control.modes.calibrated_timing.LineTiming`, from the present reading
+  toward where the chamber settles) says it is at ``required_pa`` by the time
   the cable has taken up its measured slack at the grasp speed (``lead_s = cable_slack_m /
   speed``; 0 without a finger calibration), when the cable starts to load the finger.
 
