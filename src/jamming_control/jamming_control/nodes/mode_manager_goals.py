@@ -5,6 +5,12 @@ accepted and then runs, waits or is aborted at once with the reason in its resul
 client learns why). Each callback hands a :class:`Request` to the control loop (``requests``
 under ``lock``, then ``_wake``) and waits for its answer; it never touches the machine itself.
 
+The callbacks are coroutines on the node's SingleThreadedExecutor: they ``await`` the request's
+:class:`~.awaiting.Signal` (set by the control loop) instead of blocking an executor thread,
+so any number of goals and calls wait at once while the executor keeps taking messages. A
+cancel request reaches a running goal through the action's cancel callback
+(:meth:`GoalServers._on_cancel`), which marks its request for the loop.
+
 Goal values are validated before anything moves (the behaviours' constructors, run by the loop
 before the machine is asked); direct commands are checked against the limits here, in the
 calling thread, and then by the machine's guards (see :mod:`jamming_control.modes.machine`).
@@ -15,12 +21,12 @@ back from the device, ``set_line_valve`` the state the valve node read back from
 from __future__ import annotations
 
 import math
-import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
 from jamming_sim.rig_models import finger_model
+from rclpy.action import CancelResponse
 from std_srvs.srv import Trigger
 
 from jamming_control.errors import JammingControlError
@@ -28,6 +34,7 @@ from jamming_control.modes import behaviours as bh
 from jamming_control.modes.behaviours._text import _describe
 from jamming_control.modes.machine import Event, Mode
 from jamming_control.modes.observation import Command, Link, SetPressure, SetValve
+from jamming_control.nodes.awaiting import Signal, sleep, wait_for
 from jamming_control.nodes.mode_manager_commands import COMMAND_REPLY_TIMEOUT_S
 from jamming_control.nodes.mode_manager_safety import CONFIRM_TIMEOUT_S
 from jamming_control.nodes.mode_manager_topics import VALVE
@@ -53,7 +60,7 @@ class Request:
     build: Any                              # () -> Behaviour (may raise), or None
     fingers: tuple[str, ...] = ()
     command: Command | None = None          # DIRECT_COMMAND's command
-    done: threading.Event = field(default_factory=threading.Event)
+    done: Signal = field(default_factory=Signal)
     rejected: str = ''
     outcome: bh.Outcome | None = None
     behaviour: bh.Behaviour | None = None
@@ -76,16 +83,30 @@ class GoalServers:
     last_obs: Any
     sender: Any
     discovery_timeout_s: float
-    _wake: threading.Event
+    _wake: Any  # threading.Event
+    goal_requests: dict[bytes, Request]  # goal id -> its request, while the goal runs
     # Methods of the node (annotations only: nothing here shadows them at run time).
     snapshot: Any  # () -> RigSnapshot
     get_logger: Any
     topics: Any
 
     # ================================================================ actions
-    def _run_goal(self, handle: Any, event: Event, build: Any, fingers: tuple[str, ...],
-                  feedback_type: Any) -> Request:
-        """Hand a goal to the control loop, relay feedback and cancel, wait for its end."""
+    def _on_cancel(self, handle: Any) -> Any:
+        """Cancel callback of every action: accept, and mark the goal's request cancelled.
+
+        The loop sees the mark at its next tick (it stops, or ends a waiting goal). The goal's
+        coroutine resumes only after this callback has returned and the action server has put
+        the goal into CANCELING (one executor thread), so its result reads the cancel.
+        """
+        request = self.goal_requests.get(bytes(handle.goal_id.uuid))
+        if request is not None:
+            with self.lock:
+                request.cancel = True
+        return CancelResponse.ACCEPT
+
+    async def _run_goal(self, handle: Any, event: Event, build: Any, fingers: tuple[str, ...],
+                        feedback_type: Any) -> Request:
+        """Hand a goal to the control loop, relay feedback and cancel, await its end."""
         request = Request(event=event, build=build, fingers=fingers)
 
         def feedback(phase: str, elapsed: float, note: str = '') -> None:
@@ -93,13 +114,16 @@ class GoalServers:
                                                   elapsed_s=elapsed, note=note))
 
         request.feedback = feedback
+        key = bytes(handle.goal_id.uuid)
+        self.goal_requests[key] = request
         with self.lock:
+            request.cancel = bool(handle.is_cancel_requested)  # cancelled before it started
             self.requests.append(request)
         self._wake.set()
-        while not request.done.wait(0.05):
-            if handle.is_cancel_requested and not request.cancel:
-                with self.lock:
-                    request.cancel = True
+        try:
+            await wait_for(self, request.done, None)
+        finally:
+            self.goal_requests.pop(key, None)
         return request
 
     def _end_goal(self, handle: Any, request: Request, result: Any) -> Any:
@@ -122,19 +146,19 @@ class GoalServers:
                 handle.abort()
         return result
 
-    def _execute_jam(self, handle: Any) -> Jam.Result:
+    async def _execute_jam(self, handle: Any) -> Jam.Result:
         goal = handle.request
         fingers = tuple(goal.fingers)
-        request = self._run_goal(
+        request = await self._run_goal(
             handle, Event.UNJAM_REQUESTED if goal.unjam else Event.JAM_REQUESTED,
             lambda: bh.JamBehaviour(self.rig, fingers, unjam=goal.unjam,
                                     vacuum_pa=goal.vacuum_pa, tolerance_pa=goal.tolerance_pa,
                                     timeout_s=goal.timeout_s), fingers, Jam.Feedback)
         return self._end_goal(handle, request, Jam.Result())
 
-    def _execute_lock(self, handle: Any) -> ShapeLock.Result:
+    async def _execute_lock(self, handle: Any) -> ShapeLock.Result:
         goal = handle.request
-        request = self._run_goal(
+        request = await self._run_goal(
             handle,
             Event.SHAPE_UNLOCK_REQUESTED if goal.unlock else Event.SHAPE_LOCK_REQUESTED,
             lambda: bh.ShapeLockBehaviour(
@@ -154,7 +178,7 @@ class GoalServers:
         result.shape_retention_r2 = truth.shape_retention_r2 if truth is not None else math.nan
         return self._end_goal(handle, request, result)
 
-    def _execute_grasp(self, handle: Any) -> Grasp.Result:
+    async def _execute_grasp(self, handle: Any) -> Grasp.Result:
         goal = handle.request
         fingers = tuple(goal.fingers)
         if goal.grasp_type == Grasp.Goal.PINCH:
@@ -176,7 +200,7 @@ class GoalServers:
                                         max_travel_m=goal.max_travel_m,
                                         jam_after=goal.jam_after_wrap, vacuum_pa=goal.vacuum_pa,
                                         timeout_s=goal.timeout_s)
-        request = self._run_goal(handle, event, build, fingers, Grasp.Feedback)
+        request = await self._run_goal(handle, event, build, fingers, Grasp.Feedback)
         result = self._end_goal(handle, request, Grasp.Result())
         outcome = request.outcome
         result.final_mode = (outcome.final_mode.name if outcome is not None
@@ -184,15 +208,15 @@ class GoalServers:
         result.contact = bool(outcome.contact) if outcome is not None else False
         return result
 
-    def _execute_release(self, handle: Any) -> Release.Result:
+    async def _execute_release(self, handle: Any) -> Release.Result:
         goal = handle.request
-        request = self._run_goal(
+        request = await self._run_goal(
             handle, Event.RELEASE_REQUESTED,
             lambda: bh.ReleaseBehaviour(self.rig, keep_vacuum=goal.keep_vacuum,
                                         timeout_s=goal.timeout_s), (), Release.Feedback)
         return self._end_goal(handle, request, Release.Result())
 
-    def _execute_stiffness(self, handle: Any) -> SetStiffness.Result:
+    async def _execute_stiffness(self, handle: Any) -> SetStiffness.Result:
         goal = handle.request
         rig = self.rig
         # Judged at the end moment of the pinch target tension; computed in build(), which the
@@ -221,7 +245,7 @@ class GoalServers:
                                          vacuum_for, reachable_nm2=(low, high),
                                          timeout_s=goal.timeout_s)
 
-        request = self._run_goal(handle, Event.STIFFNESS_REQUESTED, build,
+        request = await self._run_goal(handle, Event.STIFFNESS_REQUESTED, build,
                                  (goal.finger,) if goal.finger else (), SetStiffness.Feedback)
         result = SetStiffness.Result()
         low, high = holder.get('range', (math.nan, math.nan))
@@ -239,27 +263,27 @@ class GoalServers:
         return self._end_goal(handle, request, result)
 
     # ================================================================ services
-    def _direct(self, request: Request, timeout: float) -> Request:
+    async def _direct(self, request: Request, timeout: float) -> Request:
         with self.lock:
             self.requests.append(request)
         self._wake.set()
-        if not request.done.wait(timeout):
+        if not await wait_for(self, request.done, timeout):
             request.rejected = request.rejected or (
                 f'the mode manager did not answer within {timeout:.1f} s (its control loop may '
                 'be stalled): check its log')
         return request
 
-    def _on_reset(self, _request: Trigger.Request, response: Trigger.Response) -> Any:
-        cleared = self._clear_drive_errors()
+    async def _on_reset(self, _request: Trigger.Request, response: Trigger.Response) -> Any:
+        cleared = await self._clear_drive_errors()
         if cleared:
             response.success, response.message = False, cleared
             return response
-        rejected = self._direct(Request(event=Event.RESET, build=None), 5.0).rejected
+        rejected = (await self._direct(Request(event=Event.RESET, build=None), 5.0)).rejected
         response.success = not rejected
         response.message = rejected or f'reset: mode {self.machine.mode.name}'
         return response
 
-    def _clear_drive_errors(self) -> str:
+    async def _clear_drive_errors(self) -> str:
         """In FAULT/ESTOP, clear latched drive errors (the e-stop latch) through the driver.
 
         Returns '' when nothing had to be cleared or it cleared, else why not (the next step).
@@ -279,10 +303,10 @@ class GoalServers:
                     f'finger {", ".join(faulted)}: check that the turnbuckle node runs')
         still: list[str] = []
         for _attempt in range(CLEAR_ATTEMPTS):
-            refused = self._call_clear(client)
+            refused = await self._call_clear(client)
             if refused:
                 return refused
-            still = self._settled_without_drive_errors()
+            still = await self._settled_without_drive_errors()
             if not still:
                 return ''
             if still == ['(no fresh report)']:
@@ -299,12 +323,10 @@ class GoalServers:
                 f'{CLEAR_ATTEMPTS} clears ({details}): check the drive (power, motor, encoder), '
                 'then call reset again')
 
-    def _call_clear(self, client: Any) -> str:
+    async def _call_clear(self, client: Any) -> str:
         """Call ``clear_errors``; '' once it answered success, else the refusal's next step."""
         future = client.call_async(Trigger.Request())
-        deadline = time.monotonic() + CLEAR_WAIT_S
-        while not future.done() and time.monotonic() < deadline:
-            time.sleep(0.02)
+        await wait_for(self, future, CLEAR_WAIT_S)
         answer = future.result() if future.done() and future.exception() is None else None
         if answer is None:
             return (f'reset: {client.srv_name} did not answer within {CLEAR_WAIT_S:.1f} s: '
@@ -315,7 +337,7 @@ class GoalServers:
         self.get_logger().info(f'reset: {client.srv_name}: {answer.message}')
         return ''
 
-    def _settled_without_drive_errors(self) -> list[str]:
+    async def _settled_without_drive_errors(self) -> list[str]:
         """Wait until every drive reported without errors for CLEAR_SETTLE_S; [] then.
 
         Returns the fingers still (or again) in FAULT after CLEAR_WAIT_S.
@@ -337,17 +359,17 @@ class GoalServers:
                     return []
             else:
                 clean_since = None
-            time.sleep(0.05)
+            await sleep(self, 0.05)
         return faulted or ['(no fresh report)']
 
-    def _on_estop(self, _request: Trigger.Request, response: Trigger.Response) -> Any:
-        request = self._direct(Request(event=Event.ESTOP, build=None), 5.0)
+    async def _on_estop(self, _request: Trigger.Request, response: Trigger.Response) -> Any:
+        request = await self._direct(Request(event=Event.ESTOP, build=None), 5.0)
         if request.rejected:
             response.success, response.message = False, request.rejected
             return response
         report = request.report
         if report is not None:
-            report.done.wait(CONFIRM_TIMEOUT_S + 1.0)
+            await wait_for(self, report.done, CONFIRM_TIMEOUT_S + 1.0)
         response.success = report is not None and report.success
         text = report.text() if report is not None else 'no outputs were sent'
         if response.success:
@@ -359,15 +381,15 @@ class GoalServers:
                                 'them off), then reset once they are back')
         return response
 
-    def _direct_command(self, command: Command) -> tuple[bool, str, Any]:
+    async def _direct_command(self, command: Command) -> tuple[bool, str, Any]:
         """Run a direct command through the machine; (accepted, message, driver read-back)."""
         try:
             bh.check_command(self.rig, command)
         except JammingControlError as error:
             return False, str(error), None
-        request = self._direct(Request(event=Event.DIRECT_COMMAND, build=None, command=command),
-                               self.discovery_timeout_s + COMMAND_REPLY_TIMEOUT_S
-                               + _REPLY_MARGIN_S)
+        request = await self._direct(
+            Request(event=Event.DIRECT_COMMAND, build=None, command=command),
+            self.discovery_timeout_s + COMMAND_REPLY_TIMEOUT_S + _REPLY_MARGIN_S)
         if request.rejected:
             return False, request.rejected, None
         accepted, message, readback = request.reply
@@ -375,7 +397,7 @@ class GoalServers:
             return False, f'{_describe(command)} failed: {message}', None
         return True, message, readback
 
-    def _on_set_pressure(self, request: SetLinePressure.Request,
+    async def _on_set_pressure(self, request: SetLinePressure.Request,
                          response: SetLinePressure.Response) -> Any:
         line = self.rig.lines.get(request.line)
         if line is None:
@@ -383,7 +405,7 @@ class GoalServers:
             response.message = (f"unknown line '{request.line}': known lines are "
                                 f"{', '.join(self.rig.lines)}")
             return response
-        accepted, message, readback = self._direct_command(
+        accepted, message, readback = await self._direct_command(
             SetPressure(line.regulator, float(request.setpoint_pa)))
         response.accepted = accepted
         if accepted:
@@ -394,7 +416,7 @@ class GoalServers:
             response.message, response.setpoint_pa = message, math.nan
         return response
 
-    def _on_set_valve(self, request: SetValveState.Request,
+    async def _on_set_valve(self, request: SetValveState.Request,
                       response: SetValveState.Response) -> Any:
         if request.state not in VALVE or request.state == LineState.VALVE_UNKNOWN:
             response.accepted = False
@@ -406,7 +428,7 @@ class GoalServers:
             response.message = (f"unknown line '{request.line}': known lines are "
                                 f"{', '.join(self.rig.lines)}")
             return response
-        accepted, message, readback = self._direct_command(
+        accepted, message, readback = await self._direct_command(
             SetValve(request.line, VALVE[request.state]))
         response.accepted = accepted
         if accepted:

@@ -26,12 +26,14 @@ reports: :mod:`.mode_manager_state` (the model's view from :mod:`jamming_control
 finger_view`); actions and services: :mod:`.mode_manager_goals`. Parameters are declared with
 descriptors (ranges, read-only: none can change at run time), so ROS refuses bad values.
 
-Threading: a MultiThreadedExecutor runs the subscriptions, actions and services; the control
+Threading: a SingleThreadedExecutor runs the subscriptions, actions and services; the control
 loop (``control_rate_hz``) runs on a thread of its own and owns the machine and the sequencer;
-action and service callbacks hand requests to it under a lock and wait for its answer. The loop
-is not an executor timer: each running goal holds an executor thread until it ends, and with as
-many goals and waiting calls as the executor has threads (one per core) a timer would never
-run again.
+action and service callbacks are coroutines that hand requests to it under a lock and
+``await`` its answer (:mod:`.awaiting`), so a waiting goal or call holds no thread and the
+executor takes every message in one thread (a MultiThreadedExecutor cost this node twice its
+rclpy floor in wait-set rebuilds and worker hand-offs: ``docs/performance.md``). The loop is
+not an executor timer, so a slow callback cannot delay a tick, and the heartbeat it sends
+stops when the loop does.
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from jamming_sim.errors import JammingSimError
 from jamming_sim.rig_description import RigDescription, load_rig_description
-from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.action import ActionServer, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from std_msgs.msg import Header
@@ -122,6 +124,7 @@ class ModeManagerNode(GoalServers, Node):
         self.monitor = bh.FaultMonitor(self.rig)
         self.predictor = FingerPredictor(self.rig)  # the model in the loop (not /sim/*)
         self.requests: deque[Request] = deque()
+        self.goal_requests: dict[bytes, Request] = {}
         self.running: Request | None = None
         self.holds: dict[str, float] = {}
         self.phase = ''
@@ -146,14 +149,14 @@ class ModeManagerNode(GoalServers, Node):
         self.heartbeat_pub = self.create_publisher(Header, 'jamming/heartbeat', 10)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
 
-        goals = ReentrantCallbackGroup()
+        goals = ReentrantCallbackGroup()  # coroutine callbacks: many goals and calls at once
         for action_type, name, handler in (
                 (Jam, 'jam', self._execute_jam), (ShapeLock, 'shape_lock', self._execute_lock),
                 (Grasp, 'grasp', self._execute_grasp), (Release, 'release', self._execute_release),
                 (SetStiffness, 'set_stiffness', self._execute_stiffness)):
             ActionServer(self, action_type, name, execute_callback=handler,
                          goal_callback=lambda _goal: GoalResponse.ACCEPT,
-                         cancel_callback=lambda _handle: CancelResponse.ACCEPT,
+                         cancel_callback=self._on_cancel,
                          callback_group=goals)
         self.create_service(Trigger, 'reset', self._on_reset, callback_group=goals)
         self.create_service(Trigger, 'estop', self._on_estop, callback_group=goals)
@@ -173,11 +176,11 @@ class ModeManagerNode(GoalServers, Node):
     def _control_loop(self, period: float) -> None:
         """Run :meth:`_tick` every ``period`` s (steady clock) until :meth:`destroy_node`.
 
-        Its own thread (see the module docstring): a goal's execute callback holds an executor
-        thread while the goal runs, so a timer starved as soon as a second goal, a release or a
-        reset waited for the loop on a two-core machine, and the loop, its heartbeat and every
-        goal stalled. An error in a tick ends the loop, logged with its traceback: the heartbeat
-        stops and the drivers' watchdogs take the rig to its safe state.
+        Its own thread (see the module docstring): not an executor timer, so no callback can
+        delay a tick (with the MultiThreadedExecutor of before, a timer starved once as many
+        goals waited as the executor had threads). An error in a tick ends the loop, logged
+        with its traceback: the heartbeat stops and the drivers' watchdogs take the rig to its
+        safe state.
         """
         due = time.monotonic()
         while not self._stop_loop.is_set():
@@ -483,7 +486,7 @@ class ModeManagerNode(GoalServers, Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run jamming_control mode_manager``."""
-    return run_node(ModeManagerNode, args, multithreaded=True)
+    return run_node(ModeManagerNode, args)
 
 
 if __name__ == '__main__':

@@ -23,7 +23,6 @@ only when every device confirmed. Thread-safety: call it with the mode manager's
 from __future__ import annotations
 
 import math
-import threading
 from collections.abc import Mapping
 from typing import Any
 
@@ -39,6 +38,7 @@ from jamming_control.modes.observation import (
     StopCable,
     valve_batch,
 )
+from jamming_control.nodes.awaiting import Signal
 from jamming_control.nodes.mode_manager_topics import VALVE, Latest
 
 #: A device that shows no read-back of its safe command within this long is not confirmed, s.
@@ -57,7 +57,7 @@ class SafeReport:
                  started: float, obs: Observation | None, estop_service: str = '') -> None:
         self.label = label
         self.started = started
-        self.done = threading.Event()
+        self.done = Signal()  # the ESTOP service awaits it
         self._building = True  # no verdict before every device is listed
         #: device -> (confirmed, text), in the order the devices were commanded
         self.results: dict[str, tuple[bool, str]] = {}
