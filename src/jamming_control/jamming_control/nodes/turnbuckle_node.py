@@ -33,7 +33,15 @@ Every target is checked against the finger's travel and tension limits before an
 sent. Travel moves are ramped here at ``max_speed_m_s`` so a stop is immediate. Safe state: every
 axis IDLE (no torque). The CAN bus is opened in ``configure`` with ``can_interface``,
 ``can_channel`` and ``can_bitrate`` (socketcan, slcan, virtual ...); when it fails it is reopened
-with bounded backoff and the axes stay disarmed until the next command.
+with bounded backoff and the axes stay disarmed until the next command. An ``slcan`` bus is
+read by :class:`~jamming_control.devices.slcan_chunked.ChunkedSlcanBus` (chunks, not bytes).
+
+Threading: a SingleThreadedExecutor runs the polling timer, the services and the action, whose
+execute callback is a coroutine that awaits (:mod:`.awaiting`) instead of holding a thread.
+What can block, arming an axis (it waits up to ``confirm_timeout_s`` for the drive's
+heartbeat), runs on the finger's own command lane, one worker thread per finger: a finger's
+targets and moves are applied in the order they came, and arming one finger stalls neither the
+polling timer nor the other finger.
 """
 
 from __future__ import annotations
@@ -42,12 +50,14 @@ import contextlib
 import math
 import threading
 import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
 import can
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.callback_groups import ReentrantCallbackGroup
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
@@ -56,6 +66,7 @@ from jamming_control.devices import odrive_driver as odrive
 from jamming_control.devices import odrive_firmware as odrive_fw
 from jamming_control.devices.cable_motion import ContactDetector, ContactSettings, TravelRamp
 from jamming_control.devices.odrive_codec import ControlMode
+from jamming_control.devices.slcan_chunked import ChunkedSlcanBus
 from jamming_control.devices.transport import Backoff, ConnectionState, Reconnector
 from jamming_control.errors import (
     ConfigError,
@@ -64,6 +75,7 @@ from jamming_control.errors import (
     NotConnectedError,
     StateError,
 )
+from jamming_control.nodes.awaiting import run_in, sleep
 from jamming_control.nodes.driver_base import DriverNode, LinkReport, connection_code, run_node
 from jamming_interfaces.action import MoveCable
 from jamming_interfaces.msg import CableState, CableTarget, Connection
@@ -75,7 +87,7 @@ TENSION_STOP_SAMPLES = 3
 
 @dataclass
 class FingerMotion:
-    """What one finger is doing; shared by the control timer and the action thread (locked)."""
+    """What one finger is doing; shared by the polling timer and the finger's lane (locked)."""
 
     cfg: odrive.FingerAxisConfig
     home_m: float
@@ -136,17 +148,16 @@ class TurnbuckleNode(DriverNode):
         self._last_poll = time.monotonic()
         self.joint_pub = self.create_lifecycle_publisher(JointState, '~/joint_states', 10)
         self.cable_pub = self.create_lifecycle_publisher(CableState, '~/cable_states', 10)
-        # One subscription per finger, each in a callback group of its own. Arming an axis
-        # waits for a heartbeat (up to confirm_timeout_s): that must not stall the polling
-        # timer, nor the other fingers, which arm at the same time. A finger's targets are
-        # applied in the order they came. The first finger's subscription also refuses the
-        # targets for a finger that does not exist.
-        for index, name in enumerate(self.fingers):
-            self.create_subscription(CableTarget, '~/cable_target',
-                                     self._targets_of(name, unknown_too=index == 0), 10,
-                                     callback_group=MutuallyExclusiveCallbackGroup())
+        # One command lane (a worker thread) per finger. Arming an axis waits for a heartbeat
+        # (up to confirm_timeout_s): that must not stall the polling timer, nor the other
+        # fingers, which arm at the same time. A finger's targets are applied in the order they
+        # came; a target for a finger that does not exist is refused at once.
+        self.lanes = {name: ThreadPoolExecutor(max_workers=1, thread_name_prefix=f'lane-{name}')
+                      for name in self.fingers}
+        self.create_subscription(CableTarget, '~/cable_target', self._on_cable_target, 10)
         self.create_service(Trigger, '~/estop', self._on_estop)
         self.create_service(Trigger, '~/clear_errors', self._on_clear_errors)
+        # Reentrant: each goal's coroutine keeps the group busy until the goal ends.
         self.action_server = ActionServer(
             self, MoveCable, '~/move_cable', execute_callback=self._execute_move,
             goal_callback=self._on_goal, cancel_callback=lambda _goal: CancelResponse.ACCEPT,
@@ -198,12 +209,14 @@ class TurnbuckleNode(DriverNode):
 
     # ---------------------------------------------------------------- hooks
     def _open_bus(self) -> can.BusABC:
-        kwargs: dict[str, Any] = {}
-        if self.can_interface == 'slcan':
-            kwargs['sleep_after_open'] = self.slcan_sleep_after_open_s
         try:
+            if self.can_interface == 'slcan':
+                bus: can.BusABC = ChunkedSlcanBus(
+                    channel=self.can_channel, bitrate=self.can_bitrate,
+                    sleep_after_open=self.slcan_sleep_after_open_s)
+                return bus
             return can.Bus(interface=self.can_interface, channel=self.can_channel,
-                           bitrate=self.can_bitrate, **kwargs)
+                           bitrate=self.can_bitrate)
         except (can.CanError, OSError, ValueError, ImportError) as error:
             raise ConfigError(f'cannot open CAN bus {self.can_interface}:{self.can_channel}: '
                               f'{error}') from error
@@ -470,12 +483,24 @@ class TurnbuckleNode(DriverNode):
             raise ConfigError(f"unknown finger '{name}': known fingers are "
                               f"{', '.join(self.fingers)}") from None
 
-    def _targets_of(self, name: str, *, unknown_too: bool) -> Any:
-        def on_target(msg: CableTarget) -> None:
-            if msg.finger == name or (unknown_too and msg.finger not in self.fingers):
-                self._on_target(msg)
+    def _on_cable_target(self, msg: CableTarget) -> None:
+        lane = self.lanes.get(msg.finger)
+        if lane is None:
+            self._on_target(msg)  # refused at once: unknown finger
+        else:
+            lane.submit(self._on_target, msg).add_done_callback(self._lane_failed)
 
-        return on_target
+    def _lane_failed(self, job: Any) -> None:
+        """Log an error a lane's command raised past :meth:`guarded` (a bug, not a refusal)."""
+        if not job.cancelled() and job.exception() is not None:
+            error = job.exception()
+            self.get_logger().error(f'cable_target: {type(error).__name__}: {error}')
+
+    def destroy_node(self) -> None:
+        """Stop the command lanes (a command still arming ends within confirm_timeout_s)."""
+        for lane in self.lanes.values():
+            lane.shutdown(wait=False, cancel_futures=True)
+        super().destroy_node()
 
     def _on_target(self, msg: CableTarget) -> None:
         def apply() -> str:
@@ -548,7 +573,11 @@ class TurnbuckleNode(DriverNode):
                               + ' or '.join(f'{v} ({k})' for v, k in modes.items())
                               + '; nothing sent')
 
-    def _execute_move(self, handle: Any) -> MoveCable.Result:
+    async def _in_lane(self, name: str, work: Callable[[], Any]) -> Any:
+        """Run ``work()`` on finger ``name``'s command lane and await it (it may arm)."""
+        return await run_in(self, self.lanes[name], work)
+
+    async def _execute_move(self, handle: Any) -> MoveCable.Result:
         goal: MoveCable.Goal = handle.request
         result = MoveCable.Result()
 
@@ -569,10 +598,12 @@ class TurnbuckleNode(DriverNode):
             self.require_active()
             self.note_command()
             if goal.mode == MoveCable.Goal.MODE_TENSION:
-                self.start_tension(goal.finger, goal.target_tension_n)
+                await self._in_lane(goal.finger, lambda: self.start_tension(
+                    goal.finger, goal.target_tension_n))
             else:
-                self.start_travel(goal.finger, goal.target_travel_m, goal.max_speed_m_s,
-                                  goal.stop_on_contact)
+                await self._in_lane(goal.finger, lambda: self.start_travel(
+                    goal.finger, goal.target_travel_m, goal.max_speed_m_s,
+                    goal.stop_on_contact))
         except JammingControlError as error:
             self.get_logger().warning(f'move_cable refused: {error}')
             handle.abort()
@@ -581,11 +612,11 @@ class TurnbuckleNode(DriverNode):
         deadline = time.monotonic() + timeout
         motion = self.fingers[goal.finger]
         while True:
-            time.sleep(1.0 / self.poll_rate_hz)
+            await sleep(self, 1.0 / self.poll_rate_hz)
             self.note_command()
             snap = motion.snapshot
             if handle.is_cancel_requested:
-                self.stop(goal.finger)
+                await self._in_lane(goal.finger, lambda: self.stop(goal.finger))
                 handle.canceled()
                 return finish(False, 'cancelled: cable held where it was')
             if snap is None or not snap.alive:
@@ -611,7 +642,7 @@ class TurnbuckleNode(DriverNode):
                 handle.succeed()
                 return finish(True, f'travel {travel * 1000:.2f} mm reached')
             if time.monotonic() > deadline:
-                self.stop(goal.finger)
+                await self._in_lane(goal.finger, lambda: self.stop(goal.finger))
                 handle.abort()
                 return finish(False, f"finger '{goal.finger}': timeout after {timeout:.1f} s at "
                                      f'travel {travel * 1000:.2f} mm, tension {tension:.2f} N')
@@ -680,8 +711,7 @@ class TurnbuckleNode(DriverNode):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run jamming_control turnbuckle_node``."""
-    # Threads for the polling timer, one arming finger each, move_cable goals and services.
-    return run_node(TurnbuckleNode, args, multithreaded=True, threads=6)
+    return run_node(TurnbuckleNode, args)
 
 
 if __name__ == '__main__':
