@@ -65,8 +65,8 @@ def test_launch_arguments_default_to_the_whole_simulated_stack() -> None:
     ({'record': 'yes please'},
      "launch argument 'record' must be true or false, got 'yes please'"),
     ({'simulate': 'true'},
-     'unknown launch argument(s) simulate; expected bag_dir, config, namespace, part, record, '
-     'sim, use_sim_time'),
+     'unknown launch argument(s) simulate; expected bag_dir, calibration, config, namespace, '
+     'part, record, sim, use_sim_time'),
 ])
 def test_a_bad_launch_argument_is_refused_with_its_name(values: dict[str, str],
                                                         message: str) -> None:
@@ -85,7 +85,64 @@ def test_the_launch_file_declares_exactly_the_arguments_the_plan_parses() -> Non
     assert isinstance(arguments, ast.Dict)
     declared = {k.value for k in arguments.keys if isinstance(k, ast.Constant)}
     assert declared == {'sim', 'part', 'config', 'record', 'bag_dir', 'namespace',
-                        'use_sim_time'}
+                        'use_sim_time', 'calibration'}
+
+
+def _calibration_file(tmp_path: Path, rig_name: str) -> Path:
+    import yaml
+
+    entry = {'kind': 'vacuum', 'fill_time_constant_s': 0.4, 'fill_time_constant_sigma_s': 0.01,
+             'exhaust_time_constant_s': 0.3, 'exhaust_time_constant_sigma_s': 0.01,
+             'dead_time_s': 0.05, 'regulator_offset_pa': 0.0, 'leak_test_pressure_pa': -85e3,
+             'leak_rate_pa_s': 4.0, 'leak_resolved': True, 'leak_time_constant_s': 21250.0,
+             'leak_to_inlet_conductance': 0.0}
+    path = tmp_path / 'calibration.yaml'
+    path.write_text(yaml.safe_dump({'calibration_version': 1, 'rig': rig_name,
+                                    'created_utc': '2026-12-22T00:00:00+00:00',
+                                    'lines': {'finger_left': entry}, 'fingers': {}}))
+    return path
+
+
+def test_a_calibration_argument_reaches_the_mode_manager_as_an_absolute_path(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from jamming_control.bringup.launch_plan import (
+        Arguments,
+        launch_parameters,
+        parse_arguments,
+        with_calibration_parameter,
+    )
+    from jamming_control.bringup.params import node_parameters
+
+    description = rig()
+    path = _calibration_file(tmp_path, description.name)
+    monkeypatch.chdir(tmp_path)
+    assert parse_arguments({'calibration': ' calibration.yaml '}) == Arguments(
+        calibration='calibration.yaml')
+    params = with_calibration_parameter(node_parameters(description, 'rig.yaml'), description,
+                                        'calibration.yaml')
+    out = launch_parameters(params, Arguments(calibration='calibration.yaml'), 'rig.yaml',
+                            'p.yaml')
+    assert out['mode_manager']['ros__parameters']['calibration'] == str(path)
+    assert all('calibration' not in section['ros__parameters']
+               for node, section in out.items() if node != 'mode_manager')
+    plain = with_calibration_parameter(node_parameters(description, 'rig.yaml'), description, '')
+    assert 'calibration' not in plain['mode_manager']['ros__parameters']
+
+
+def test_a_calibration_of_another_rig_stops_the_bring_up_naming_both_rigs(
+        tmp_path: Path) -> None:
+    from jamming_control.bringup.launch_plan import with_calibration_parameter
+    from jamming_control.bringup.params import node_parameters
+    from jamming_control.errors import ConfigError
+
+    description = rig()
+    path = _calibration_file(tmp_path, 'another_rig')
+    with pytest.raises(ConfigError) as raised:
+        with_calibration_parameter(node_parameters(description, 'rig.yaml'), description,
+                                   str(path))
+    assert str(raised.value) == (
+        f"calibration: {path}: rig: this calibration was measured on 'another_rig', not on "
+        f"'{description.name}' ({description.source}); run `jamming characterize` on this rig")
 
 
 def names(specs: list[Any]) -> list[str]:

@@ -9,7 +9,9 @@ Arguments: ``sim`` (true: start the simulated rig first), ``part`` (all, rig: si
 drivers, supervisor: mode manager and recorder), ``config`` (rig description; default
 ``share/jamming_control/config/rig_sim.yaml`` or ``rig_real.yaml``), ``record`` (record every
 topic to an MCAP bag), ``namespace``, ``use_sim_time``, ``bag_dir``, ``view`` (also the
-Foxglove bridge and the operator page, as ``jamming up --view``).
+Foxglove bridge and the operator page, as ``jamming up --view``), ``calibration`` (a
+``calibration.yaml`` of ``jamming characterize``, checked against the rig description and
+handed to the mode manager, as ``jamming up --calibration``).
 
 This file only maps :mod:`jamming_control.bringup.launch_plan` (tested there) onto launch
 actions: which processes, in which order, their parameters (generated from the rig description
@@ -54,6 +56,8 @@ ARGUMENTS = {
     'bag_dir': ('', 'where recordings go (default: recorder parameter)'),
     'namespace': ('', 'namespace of every node'),
     'use_sim_time': ('false', 'follow /clock (from the simulator or a replay)'),
+    'calibration': ('', 'calibration.yaml of jamming characterize for this rig (the mode '
+                        'manager uses its time constants, leak baselines and mu)'),
 }
 
 
@@ -83,8 +87,10 @@ def _bring_up(context, *args, **kwargs):
                                          'config', launch_plan.default_config_name(args.sim))
     description = load_rig_description(config)
     params_file = str(launch_plan.parameter_file(launch_config.log_dir))
+    node_params = launch_plan.with_calibration_parameter(
+        node_parameters(description, config), description, args.calibration)
     launch_plan.write_parameter_file(launch_plan.launch_parameters(
-        node_parameters(description, config), args, config, params_file), params_file)
+        node_params, args, config, params_file), params_file)
 
     simulator, stack = None, []
     for spec in launch_plan.plan_processes(description, args):

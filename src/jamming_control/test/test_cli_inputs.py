@@ -370,6 +370,9 @@ OFFLINE_VERBS: list[Row] = [
                                                      '--calibration: calibration file {binary} '
                                                      'is not UTF-8 text (byte 0 is 0xff; a '
                                                      'binary file?)'),
+    ('up --calibration {binary}', 2, 'jamming up: error: argument --calibration: calibration '
+                                     'file {binary} is not UTF-8 text (byte 0 is 0xff; a binary '
+                                     'file?)'),
     # characterize (measures the rig)
     ('characterize --lines nozzle', 2, "jamming characterize: error: argument --lines: unknown "
                                        "line 'nozzle'; the rig description ({defaults}) has "

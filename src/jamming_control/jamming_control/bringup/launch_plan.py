@@ -4,8 +4,11 @@ The launch file stays a thin mapping of this plan onto ``launch_ros`` actions (`
 is not installable in CI; this module is tested instead):
 
 - :func:`parse_arguments`: the launch arguments (``sim``, ``part``, ``config``, ``record``,
-  ``bag_dir``, ``namespace``, ``use_sim_time``) as typed values; a bad value is refused with
-  the argument's name and what it accepts.
+  ``bag_dir``, ``namespace``, ``use_sim_time``, ``calibration``) as typed values; a bad value
+  is refused with the argument's name and what it accepts.
+- :func:`with_calibration_parameter`: a ``calibration.yaml`` (``calibration:=FILE``, ``jamming
+  up --calibration FILE``) checked against the rig description and handed to the mode manager
+  as its read-only ``calibration`` parameter (absolute path).
 - :func:`plan_processes`: the processes of one bring-up in start order (simulator, drivers,
   supervisor), filtered by ``part`` (``rig``: simulator and drivers; ``supervisor``: mode
   manager and recorder; ``all``).
@@ -82,6 +85,7 @@ class Arguments:
     bag_dir: str = ''
     namespace: str = ''
     use_sim_time: bool = False
+    calibration: str = ''
 
 
 @dataclass(frozen=True)
@@ -112,7 +116,8 @@ def parse_arguments(values: Mapping[str, str]) -> Arguments:
 
     :raises ConfigError: a boolean that is not one, an unknown ``part``, an unknown argument.
     """
-    known = {'sim', 'part', 'config', 'record', 'bag_dir', 'namespace', 'use_sim_time'}
+    known = {'sim', 'part', 'config', 'record', 'bag_dir', 'namespace', 'use_sim_time',
+             'calibration'}
     unknown = sorted(set(values) - known)
     if unknown:
         raise ConfigError(f"unknown launch argument(s) {', '.join(unknown)}; expected "
@@ -125,7 +130,8 @@ def parse_arguments(values: Mapping[str, str]) -> Arguments:
         sim=parse_bool('sim', values.get('sim', 'true')), part=part,
         config=values.get('config', ''), record=parse_bool('record', values.get('record', '')),
         bag_dir=values.get('bag_dir', ''), namespace=values.get('namespace', ''),
-        use_sim_time=parse_bool('use_sim_time', values.get('use_sim_time', '')))
+        use_sim_time=parse_bool('use_sim_time', values.get('use_sim_time', '')),
+        calibration=values.get('calibration', '').strip())
 
 
 def default_config_name(sim: bool) -> str:
@@ -172,7 +178,8 @@ def launch_parameters(node_params: Mapping[str, Any], args: Arguments,
 
     Every node gets ``use_sim_time``; the recorder (with ``record``) records every topic from
     the start into ``bag_dir`` and stores the rig description and this parameter file with
-    the bag.
+    the bag. (The mode manager's ``calibration`` comes from :func:`with_calibration_parameter`
+    on ``node_params``.)
     """
     out: dict[str, Any] = {}
     for node, section in node_params.items():
@@ -187,6 +194,31 @@ def launch_parameters(node_params: Mapping[str, Any], args: Arguments,
         if args.bag_dir:
             recorder['output_root'] = os.path.abspath(args.bag_dir)
         out[RECORDER_NODE] = {'ros__parameters': recorder}
+    return out
+
+
+def with_calibration_parameter(node_params: Mapping[str, Any], description: RigDescription,
+                               calibration: str) -> dict[str, Any]:
+    """``node_params`` with the mode manager's ``calibration`` parameter (absolute path).
+
+    An empty ``calibration`` leaves the parameters as they are (nominal values).
+    :raises ConfigError: the file cannot be read or is not a valid calibration of
+        ``description`` (another rig's, unknown names, values out of range), naming the key.
+    """
+    out = {node: {'ros__parameters': dict(section['ros__parameters'])}
+           for node, section in node_params.items()}
+    if not calibration:
+        return out
+    # Imported here: the calibration pulls in the model library, a bring-up without one not.
+    from jamming_control.characterize.calibration import load_calibration  # noqa: PLC0415
+    from jamming_control.characterize.errors import CalibrationError  # noqa: PLC0415
+
+    try:
+        load_calibration(calibration, description)
+    except CalibrationError as error:
+        raise ConfigError(f'calibration: {error}') from None  # CalibrationError is one too
+    section = out.setdefault(MODE_MANAGER_NODE, {'ros__parameters': {}})
+    section['ros__parameters']['calibration'] = os.path.abspath(calibration)
     return out
 
 

@@ -407,6 +407,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help='rig description YAML (default: config/rig_sim.yaml or '
                          'config/rig_real.yaml)')
     up.add_argument('--record', action='store_true', help='record every topic to an MCAP bag')
+    up.add_argument('--calibration',
+                    help='calibration.yaml of jamming characterize for this rig: the mode '
+                         'manager uses its measured time constants, leak baselines and mu '
+                         '(checked against the rig description first)')
     up.add_argument('--view', action='store_true',
                     help='also start foxglove_bridge (ws://127.0.0.1:8765) and the operator '
                          'page (http://127.0.0.1:8080/)')

@@ -5,11 +5,13 @@ launch file (:mod:`jamming_control.bringup.launch_plan`): say which DDS discover
 use and on which interfaces, start the simulated rig (``--sim``) and wait for its device paths,
 start every driver node as its own process exactly as ``ros2 run`` would, drive each through
 configure and activate with the standard lifecycle services, start the mode manager (and the
-recorder), show which nodes are up, then wait. ``--part rig`` starts only the simulator and the
-drivers (the rig computer), ``--part supervisor`` only the mode manager, the recorder and the
-view (the workstation). Ctrl-C (or ``--exit-after``) stops everything in reverse order with
-SIGINT so every driver puts its device into the safe state. A node that does not come up ends
-the bring-up with its name and the last lines of its log.
+recorder), show which nodes are up, then wait. ``--calibration FILE`` (checked against the rig
+description first) is handed to the mode manager as its read-only ``calibration`` parameter.
+``--part rig`` starts only the simulator and the drivers (the rig computer), ``--part
+supervisor`` only the mode manager, the recorder and the view (the workstation). Ctrl-C (or
+``--exit-after``) stops everything in reverse order with SIGINT so every driver puts its device
+into the safe state. A node that does not come up ends the bring-up with its name and the last
+lines of its log.
 """
 
 from __future__ import annotations
@@ -65,9 +67,12 @@ def prepare(args: argparse.Namespace, work: Path) -> tuple[RigDescription, str, 
         description = load_rig_description(config)
     if args.sim and description.sim is None:
         raise ConfigError(f'{config}: --sim needs a rig description with a sim section')
+    parameters = launch_plan.with_calibration_parameter(
+        node_parameters(description, rig_path), description,
+        getattr(args, 'calibration', None) or '')
     params_path = work / 'params.yaml'
     with open(params_path, 'w') as stream:
-        yaml.safe_dump(node_parameters(description, rig_path), stream, sort_keys=False)
+        yaml.safe_dump(parameters, stream, sort_keys=False)
     return description, rig_path, params_path
 
 

@@ -351,6 +351,9 @@ def _check_up(args: argparse.Namespace) -> None:
         _path_check('--bag-dir', cli_args.check_output_dir, args.bag_dir)
     if args.sim and args.run_dir:
         _path_check('--run-dir', cli_args.check_output_dir, args.run_dir)
+    if getattr(args, 'calibration', None):
+        _path_check('--calibration', lambda path: cli_args.check_input_file(
+            path, 'calibration file', text=True), args.calibration)
 
 
 def _check_bag_verbs(args: argparse.Namespace) -> None:
