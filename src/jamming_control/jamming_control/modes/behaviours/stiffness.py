@@ -16,6 +16,7 @@ from jamming_control.modes.behaviours.base import (
     _vacuum_for_lines,
 )
 from jamming_control.modes.behaviours.jam import JamBehaviour
+from jamming_control.modes.calibrated_timing import pump_timeout_s
 
 
 class StiffnessBehaviour(JamBehaviour):
@@ -72,6 +73,10 @@ class StiffnessBehaviour(JamBehaviour):
             except LimitError as exc:
                 raise LimitError(f'bending stiffness {bending_stiffness_nm2:.4g} N m^2 is outside '
                                  f'the reachable range{span}: {exc}') from exc
+            # A calibrated rig times the pump-down by its measured lines; else the nominal.
+            if not timeout_s:
+                timeout = pump_timeout_s(rig, lines, vacuum,
+                                         tolerance_pa or defaults.jam_tolerance_pa, timeout)
             super().__init__(rig, fingers, vacuum_pa=vacuum, tolerance_pa=tolerance_pa,
                              timeout_s=timeout)
         self.name = 'stiffness'
