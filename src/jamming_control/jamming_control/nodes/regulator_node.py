@@ -27,7 +27,8 @@ from std_msgs.msg import Header
 from std_srvs.srv import SetBool
 
 from jamming_control.devices.alicat_driver import AlicatRegulator, RegulatorReading
-from jamming_control.devices.transport import ConnectionState, SerialOpener, SerialSettings
+from jamming_control.devices.chunked_serial import ChunkedOpener
+from jamming_control.devices.transport import ConnectionState, SerialSettings
 from jamming_control.devices.units import STANDARD_ATMOSPHERE_PA
 from jamming_control.errors import ConfigError
 from jamming_control.nodes.driver_base import DriverNode, LinkReport, connection_code, run_node
@@ -85,7 +86,7 @@ class RegulatorNode(DriverNode):
             raise ConfigError(f"parameter 'range_min_pa' ({self.range_min_pa} Pa) asks for more "
                               f'vacuum than ambient pressure ({self.ambient_pa} Pa) allows')
         self.driver = AlicatRegulator(
-            SerialOpener(SerialSettings(self.port, self.baud, self.command_timeout_s)),
+            ChunkedOpener(SerialSettings(self.port, self.baud, self.command_timeout_s)),
             setpoint_range_pa=(self.range_min_pa, self.range_max_pa), unit_id=self.unit_id,
             device_unit=self.device_units, ambient_pa=self.ambient_pa,
             command_timeout_s=self.command_timeout_s, query_layout_on_open=self.query_columns,

@@ -32,8 +32,9 @@ from jamming_control.devices.capabilities import (
     numato_board,
     numato_board_for_relays,
 )
+from jamming_control.devices.chunked_serial import ChunkedOpener
 from jamming_control.devices.pressure_sensor import RatiometricSensor
-from jamming_control.devices.transport import ConnectionState, SerialOpener, SerialSettings
+from jamming_control.devices.transport import ConnectionState, SerialSettings
 from jamming_control.errors import ConfigError, JammingControlError
 from jamming_control.nodes.driver_base import DriverNode, LinkReport, connection_code, run_node
 from jamming_interfaces.msg import Connection, LineState, ValveBankState, ValveState
@@ -105,7 +106,7 @@ class ValveNode(DriverNode):
             board.check_adc_channel(channel, f"parameter 'lines.{line}.sensor_adc_channel'",
                                     "parameter 'board_model'")
         self.driver = numato.ValveManifold(
-            SerialOpener(SerialSettings(self.port, self.baud, self.command_timeout_s)),
+            ChunkedOpener(SerialSettings(self.port, self.baud, self.command_timeout_s)),
             self.line_channels, board=board,
             command_timeout_s=self.command_timeout_s, name=self.device_name)
 
