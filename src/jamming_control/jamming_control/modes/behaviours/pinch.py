@@ -14,6 +14,7 @@ from jamming_control.modes.behaviours.base import (
     _vacuum_for_lines,
 )
 from jamming_control.modes.behaviours.grasp import _GraspBehaviour
+from jamming_control.modes.jam_before_lift import JamBeforeLift
 from jamming_control.modes.observation import (
     CableMode,
     MoveCable,
@@ -51,6 +52,10 @@ class PinchBehaviour(_GraspBehaviour):
             raise LimitError(f'vacuum_pa {_kpa(vacuum)} does not jam the fingers (jammed means at '
                              f'most {_kpa(threshold)}): a pinch needs jammed fingers')
         self.vacuum_pa = vacuum
+        # When tensioning may start: the model's stiffness need with the calibrated timing
+        # (on a plain rig description: the full pump-down, as before).
+        self.lift = JamBeforeLift(rig, self.finger_names, vacuum, self.target_tension_n,
+                                  self.speed_m_s)
 
     def _script(self) -> _Script:
         lines = self._lines
@@ -58,7 +63,7 @@ class PinchBehaviour(_GraspBehaviour):
         self._enter('jam')
         self._pump(lines, self.vacuum_pa)
         self._hold_cables_where_they_are()
-        while not self._reached(lines, self.vacuum_pa, defaults.jam_tolerance_pa):
+        while not self.lift.ready(self.obs):
             if self._elapsed >= self.timeout_s:
                 return self._failure(self._pressure_timeout(
                     lines, self.vacuum_pa, defaults.jam_tolerance_pa, self.timeout_s), hold=True)
