@@ -18,6 +18,7 @@ from jamming_control.modes.behaviours.interlock import (
 from jamming_control.modes.calibrated_timing import timing_of
 from jamming_control.modes.observation import (
     Command,
+    LineObservation,
     Link,
     Observation,
     ValveState,
@@ -57,8 +58,9 @@ class FaultMonitor:
     line whose leak (:mod:`jamming_control.characterize.leak`, against the calibrated baseline
     of a :class:`~jamming_control.modes.calibrated_timing.CalibratedRig`; ``leak`` settings)
     loses the hold within ``fault_horizon_s`` fault once they persisted
-    ``watchdog.fault_debounce_s``. Disconnections are not faults here: the node
-    feeds them to the machine as DRIVER_DISCONNECTED.
+    ``watchdog.fault_debounce_s`` (a leak: one estimator window, ``leak.window_s``).
+    Disconnections are not faults here: the node feeds them to the machine as
+    DRIVER_DISCONNECTED.
     """
 
     def __init__(self, rig: RigDescription, leak: LeakSettings | None = None) -> None:
@@ -118,6 +120,26 @@ class FaultMonitor:
                 found[f'leak:{name}'] = got.message
         return found
 
+    def _hold_hint(self, name: str, target: float, line: LineObservation | None,
+                   regulator: float) -> str:
+        """What a held line that left its band points at: its regulator, or a leak.
+
+        With the inlet open and the regulator's own reading: a regulator short of the target
+        by more than ``max(3 sensor counts, 2 %)`` stopped regulating (the chamber follows it);
+        one on target means a leak larger than the inlet can feed.
+        """
+        if line is None or line.valve is not ValveState.PRESSURIZE or not math.isfinite(
+                regulator):
+            return 'check the line for a leak'
+        estimator = self._estimators.get(name)
+        counts = 3.0 * (estimator.resolution_pa if estimator is not None else 0.0)
+        short = (regulator - target) if target < 0.0 else (target - regulator)
+        if short > max(counts, 0.02 * abs(target)):
+            return (f'its regulator reads {_kpa(regulator)}: the regulator stopped regulating '
+                    '(the chamber follows it), not a leak: check the regulator and its supply')
+        return (f'its regulator holds {_kpa(regulator)}: a leak larger than the inlet can feed: '
+                'check the line for a leak')
+
     def check(self, obs: Observation, holds: Mapping[str, float] = _NO_HOLDS,
               regulators: Mapping[str, float] = _NO_READINGS) -> Fault | None:
         """Return the first fault found in ``obs`` (``holds``: line -> gauge Pa), or None.
@@ -126,7 +148,7 @@ class FaultMonitor:
         calibration) a line held with its inlet open gets its fed leak estimated, and a
         regulator that stopped is told apart from a leak. Leak assessments of the held lines
         are kept in :attr:`leaks`; a leak that loses the hold within
-        ``LeakSettings.fault_horizon_s`` faults (after ``watchdog.fault_debounce_s``).
+        ``LeakSettings.fault_horizon_s`` faults once that lasted ``LeakSettings.window_s``.
         """
         rig = self._rig
         immediate: list[str] = []
@@ -164,7 +186,8 @@ class FaultMonitor:
                 found[f'hold:{name}'] = (
                     f'{word} on {name} drifted to {_kpa(reading)}, outside the '
                     f'{rig.behaviour.hold_band_pa / 1000.0:.1f} kPa hold band around '
-                    f'{_kpa(target)}: check the line for a leak')
+                    f'{_kpa(target)}: ' + self._hold_hint(name, target, line,
+                                                          regulators.get(name, math.nan)))
         for name, finger_spec in rig.fingers.items():
             finger = obs.fingers.get(name)
             limit = finger_spec.max_tension_n + safety.tension_fault_margin_n
@@ -179,7 +202,11 @@ class FaultMonitor:
         due = []
         for key, reason in found.items():
             since = self._since.setdefault(key, obs.t_s)
-            if obs.t_s - since >= rig.watchdog.fault_debounce_s:
+            # A leak faults once it lasted a whole estimator window: its rate in the message is
+            # then measured on samples all taken after the leak began.
+            debounce = (self.leak_settings.window_s if key.startswith('leak:')
+                        else rig.watchdog.fault_debounce_s)
+            if obs.t_s - since >= debounce:
                 due.append(reason)
         if due:
             return Fault('; '.join(due), safe_state_commands(rig))
