@@ -13,9 +13,9 @@ from jamming_control.characterize.calibration import (
 )
 from jamming_control.characterize.engine import run
 from jamming_control.characterize.protocol import default_protocol
-from jamming_control.characterize.sim_port import SimRigPort
+from jamming_control.characterize.sim_port import SimRigPort, finger_lines_description
 from jamming_sim.rig.rig import Rig
-from jamming_sim.rig_description import RigDescription, load_rig_description, parse_rig_description
+from jamming_sim.rig_description import RigDescription, load_rig_description
 
 ROOT = Path(__file__).resolve().parents[1]
 RIG_YAML = ROOT / 'config' / 'rig_sim.yaml'
@@ -59,19 +59,8 @@ def calibration(rig: RigDescription, lines: dict[str, dict[str, Any]],
 
 def rig_with_finger_lines(volume_scale: float, inlet_m3_s: float,
                           slack_m: float = 0.002, mu: float = 0.8) -> RigDescription:
-    """The sim rig whose finger lines' true volume and inlet differ from nominal.
-
-    Nominal: 20 mL through 3e-5 m^3/s, a fill time constant of 0.67 s.
-    """
-    data = yaml.safe_load(RIG_YAML.read_text(encoding='utf-8'))
-    for name in FINGER_LINES:
-        chamber = data['sim']['pneumatics']['lines'][name]
-        chamber['volume_m3'] = 2.0e-5 * volume_scale
-        chamber['inlet_conductance_m3_s'] = inlet_m3_s
-    data['sim']['fingers'] = {name: {'cable_slack_m': slack_m, 'friction_coefficient': mu}
-                              for name in data['fingers']}
-    return parse_rig_description(data, f'<{RIG_YAML.name}: finger lines x{volume_scale} volume, '
-                                       f'inlet {inlet_m3_s:g} m^3/s>')
+    """The sim rig whose finger lines' true volume and inlet differ from nominal (0.67 s)."""
+    return finger_lines_description(RIG_YAML, volume_scale, inlet_m3_s, slack_m, mu)
 
 
 def characterized(desc: RigDescription) -> Calibration:

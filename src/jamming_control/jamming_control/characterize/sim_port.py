@@ -15,8 +15,9 @@ The port moves the sim's object out of the fingers' reach at construction (the p
 with the grasper empty). Not thread-safe.
 
 :func:`randomized_description` draws a rig whose ``sim:`` truth differs from nominal (fixed
-seed); :func:`sim_truth` reads that truth back (closed forms of the chamber mass balance). Both
-are for tests and benchmarks, after a fit: the engine never calls them.
+seed), :func:`finger_lines_description` one whose finger lines are faster or slower than
+nominal; :func:`sim_truth` reads that truth back (closed forms of the chamber mass balance).
+They are for tests and benchmarks, after a fit: the engine never calls them.
 """
 
 from __future__ import annotations
@@ -144,6 +145,24 @@ def randomized_description(base: str | Path, seed: int) -> RigDescription:
                'friction_coefficient': float(rng.uniform(0.4, 0.9))}
         for name in data['fingers']}
     return parse_rig_description(data, f'<{base} randomized, seed {seed}>')
+
+
+def finger_lines_description(base: str | Path, volume_scale: float, inlet_m3_s: float,
+                             slack_m: float = 0.002, mu: float = 0.8) -> RigDescription:
+    """``base`` with finger lines of ``volume_scale`` x 20 mL fed through ``inlet_m3_s``.
+
+    Its fingers get cable slack ``slack_m`` and friction ``mu``. The nominal finger line
+    (20 mL through 3e-5 m^3/s) fills with a time constant of 0.67 s.
+    """
+    data: dict[str, Any] = yaml.safe_load(Path(base).read_text(encoding='utf-8'))
+    for finger in data['fingers'].values():
+        chamber = data['sim']['pneumatics']['lines'][finger['line']]
+        chamber['volume_m3'] = 2.0e-5 * volume_scale
+        chamber['inlet_conductance_m3_s'] = inlet_m3_s
+    data['sim']['fingers'] = {name: {'cable_slack_m': slack_m, 'friction_coefficient': mu}
+                              for name in data['fingers']}
+    return parse_rig_description(data, f'<{Path(base).name}: finger lines x{volume_scale:g} '
+                                       f'volume, inlet {inlet_m3_s:g} m^3/s>')
 
 
 def sim_truth(rig: RigDescription) -> dict[str, dict[str, float]]:
