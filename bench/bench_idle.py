@@ -178,9 +178,15 @@ class Observer:
         self.node.create_subscription(DiagnosticArray, '/diagnostics', arrived, 50)
 
     def graph(self, node: str) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
-        """(publications, subscriptions) of ``node`` as (topic, type) pairs, ROS's own ones out."""
+        """(publications, subscriptions) of ``node`` as (topic, type) pairs, ROS's own ones out.
+
+        A node's ``<node>_taker`` (a second node in the same process whose subscriptions no
+        executor spins: the mode manager's data topics) counts as the node's own.
+        """
         pubs = self.node.get_publisher_names_and_types_by_node(node, '/')
         subs = self.node.get_subscriber_names_and_types_by_node(node, '/')
+        if f'{node}_taker' in self.node.get_node_names():
+            subs += self.node.get_subscriber_names_and_types_by_node(f'{node}_taker', '/')
 
         def keep(pairs: list[tuple[str, list[str]]]) -> list[tuple[str, str]]:
             return [(topic, types[0]) for topic, types in pairs

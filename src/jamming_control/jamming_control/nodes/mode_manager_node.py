@@ -26,7 +26,8 @@ reports: :mod:`.mode_manager_state` (the model's view from :mod:`jamming_control
 finger_view`); actions and services: :mod:`.mode_manager_goals`. Parameters are declared with
 descriptors (ranges, read-only: none can change at run time), so ROS refuses bad values.
 
-Threading: a SingleThreadedExecutor runs the subscriptions, actions and services; the control
+Threading: a SingleThreadedExecutor runs the connection subscriptions, actions and services
+(the data topics are taken by the loop itself each tick: :mod:`.mode_manager_topics`); the control
 loop (``control_rate_hz``) runs on a thread of its own and owns the machine and the sequencer;
 action and service callbacks are coroutines that hand requests to it under a lock and
 ``await`` its answer (:mod:`.awaiting`), so a waiting goal or call holds no thread and the
@@ -139,7 +140,14 @@ class ModeManagerNode(GoalServers, Node):
             r: [self.sender.pressure_clients[r]] for r in self.rig.regulators}
         services[valves] = [self.sender.valve_client]
         services[turnbuckles] = [self.sender.estop_client, self.sender.clear_client]
-        self.topics = DriverTopics(self, self.rig, valves, turnbuckles, self._wake.set, services)
+        # The data topics are taken by the control loop from a node no executor spins (see
+        # mode_manager_topics): they never wake the executor.
+        self._taker = Node(f'{self.get_name()}_taker', namespace=self.get_namespace(),
+                           context=self.context, use_global_arguments=False,
+                           start_parameter_services=False, enable_rosout=False)
+        self.topics = DriverTopics(self, self.rig, valves, turnbuckles, self._wake.set, services,
+                                   taker=self._taker,
+                                   commanded={turnbuckles: [self.sender.cable_pub]})
         self.valve_node, self.turnbuckle_node = valves, turnbuckles
         self.discovery_s: float | None = None
         self.reports: list[SafeReport] = []  # safe-state reports still collecting read-backs
@@ -205,6 +213,7 @@ class ModeManagerNode(GoalServers, Node):
         self._wake.set()
         if self._loop.is_alive() and self._loop is not threading.current_thread():
             self._loop.join(timeout=2.0)
+        self._taker.destroy_node()
         super().destroy_node()
 
     # ================================================================ control loop

@@ -9,12 +9,25 @@ CONNECTED (a port gone, a bus lost: the driver stops publishing data then) gives
 and its cause at once, without waiting for the silence timeout.
 
 Discovery: a driver node counts as discovered once every service client the mode manager
-calls it through is ready and its state topic delivered a message (for the turnbuckles, one
-per finger); until then its devices are UNDISCOVERED, never DISCONNECTED (only a driver's own
-report says that). Discovery is latched per driver: a driver lost later shows as its link.
+calls it through is ready, every topic it commands the driver on has a matched subscriber (the
+turnbuckles' ``cable_target``: a target published before the driver's subscription matched is
+dropped silently, so after a restart the first move could be lost), and its state topic
+delivered a message (for the turnbuckles, one per finger); until then its devices are
+UNDISCOVERED, never DISCONNECTED (only a driver's own report says that). Discovery is
+latched per driver: a driver lost later shows as its link.
 
-Thread-safety: the subscription callbacks replace a slot's message and time in one assignment
-each; :meth:`DriverTopics.observe` may run on another thread and reads each slot once.
+Taking: the data topics (states, cable states, ground truth: about 180 messages a second) are
+subscribed on a second node that no executor spins (``<node>_taker``), and
+:meth:`DriverTopics.observe` takes what they queued, oldest first, at the start of every
+control tick; a slot's time is the middleware's receive time of its message (on the steady
+clock), not the time it was taken. Every message through an executor costs a wake-up and a
+wait-set rebuild in Python, while the loop only ever reads the newest: taken in one pass per
+tick they cost a fraction (``docs/performance.md``). The connection reports stay executor
+callbacks, since each one wakes the loop at once (a lost device is acted on at once).
+
+Thread-safety: the connection callbacks replace a slot's message and time in one assignment
+each; :meth:`DriverTopics.observe` runs on the control loop's thread, which alone takes the
+data topics, and reads each slot once.
 """
 
 from __future__ import annotations
@@ -67,14 +80,20 @@ class DriverTopics:
     """Subscribes to every driver topic of ``rig`` on ``node``; assembles observations.
 
     ``wake`` is called on every connection report (a lost device is acted on at once);
-    ``services`` maps each driver node name to the service clients the node calls it through.
+    ``services`` maps each driver node name to the service clients the node calls it through,
+    ``commanded`` to the publishers it commands the driver on (each needs a matched subscriber
+    before the driver counts as discovered); ``taker`` is the node the data topics are
+    subscribed on (default ``node``; see the module docstring).
     """
 
     def __init__(self, node: Any, rig: RigDescription, valves: str, turnbuckles: str,
-                 wake: Callable[[], None], services: Mapping[str, Sequence[Any]]) -> None:
+                 wake: Callable[[], None], services: Mapping[str, Sequence[Any]],
+                 taker: Any = None, commanded: Mapping[str, Sequence[Any]] | None = None
+                 ) -> None:
         self.rig = rig
         self.started_at = time.monotonic()
         self._services = services
+        self._commanded = dict(commanded or {})
         #: driver node name -> steady time it was discovered (latched)
         self.discovered_at: dict[str, float] = {}
         self.valve_node, self.turnbuckle_node = valves, turnbuckles
@@ -83,18 +102,46 @@ class DriverTopics:
         self.regulator_state: dict[str, Latest] = {r: Latest() for r in rig.regulators}
         self.valve_state = Latest()
         self.cable_state: dict[str, Latest] = {f: Latest() for f in rig.fingers}
+        # (subscription, its message type, what to do with (message, steady receive time))
+        self._taken: list[tuple[Any, Any, Callable[[Any, float], None]]] = []
+        taker = node if taker is None else taker
         for regulator in rig.regulators:
-            node.create_subscription(LineState, f'{regulator}/state',
-                                     self._store(self.regulator_state[regulator]), 10)
-        node.create_subscription(ValveBankState, f'{valves}/state', self._store(self.valve_state),
-                                 10)
-        node.create_subscription(CableState, f'{turnbuckles}/cable_states', self._on_cable, 20)
-        node.create_subscription(SimGroundTruth, 'sim/ground_truth', self._on_truth, 10)
+            self._take(taker, LineState, f'{regulator}/state', 10,
+                       self._store_at(self.regulator_state[regulator]))
+        self._take(taker, ValveBankState, f'{valves}/state', 10, self._store_at(self.valve_state))
+        self._take(taker, CableState, f'{turnbuckles}/cable_states', 20, self._on_cable)
+        self._take(taker, SimGroundTruth, 'sim/ground_truth', 10, self._on_truth)
         self.connections: dict[str, Latest] = {
             name: Latest() for name in (*rig.regulators, valves, turnbuckles)}
         for name, slot in self.connections.items():
             node.create_subscription(Connection, f'{name}/connection',
                                      self._store(slot, wake=True), LATCHED_QOS)
+
+    def _take(self, taker: Any, msg_type: Any, topic: str, depth: int,
+              apply: Callable[[Any, float], None]) -> None:
+        subscription = taker.create_subscription(msg_type, topic, lambda _msg: None, depth)
+        self._taken.append((subscription, msg_type, apply))
+
+    def take(self) -> None:
+        """Take every queued data message, oldest first (the control loop's thread only)."""
+        offset = time.monotonic() - time.time_ns() * 1e-9  # UNIX -> steady clock, s
+        for subscription, msg_type, apply in self._taken:
+            handle = subscription.handle
+            while True:
+                with handle:
+                    taken = handle.take_message(msg_type, False)
+                if taken is None:
+                    break
+                msg, info = taken
+                received = info.get('received_timestamp') if isinstance(info, dict) else None
+                at = received * 1e-9 + offset if received else time.monotonic()
+                apply(msg, at)
+
+    @staticmethod
+    def _store_at(slot: Latest) -> Callable[[Any, float], None]:
+        def store(msg: Any, at: float) -> None:
+            slot.msg, slot.at = msg, at
+        return store
 
     def _store(self, slot: Latest, wake: bool = False) -> Any:
         def store(msg: Any) -> None:
@@ -103,12 +150,12 @@ class DriverTopics:
                 self._wake()
         return store
 
-    def _on_cable(self, msg: CableState) -> None:
+    def _on_cable(self, msg: CableState, at: float) -> None:
         slot = self.cable_state.get(msg.finger)
         if slot is not None:
-            slot.msg, slot.at = msg, time.monotonic()
+            slot.msg, slot.at = msg, at
 
-    def _on_truth(self, msg: SimGroundTruth) -> None:
+    def _on_truth(self, msg: SimGroundTruth, _at: float) -> None:
         self.ground_truth = msg
 
     def _topics_of(self, driver: str) -> dict[str, list[Latest]]:
@@ -126,6 +173,9 @@ class DriverTopics:
                 continue
             parts = [f'service {client.srv_name.lstrip("/")}' for client in clients
                      if not client.service_is_ready()]
+            parts += [f'subscriber of {publisher.topic_name.lstrip("/")}'
+                      for publisher in self._commanded.get(driver, ())
+                      if publisher.get_subscription_count() == 0]
             parts += [f'topic {topic}' for topic, slots in self._topics_of(driver).items()
                       if any(slot.msg is None for slot in slots)]
             if parts:
@@ -136,7 +186,8 @@ class DriverTopics:
         return missing, seen
 
     def observe(self, now: float) -> Observation:
-        """Assemble an Observation from the newest driver messages (see the module docstring)."""
+        """Take the queued messages, assemble an Observation from the newest (module docstring)."""
+        self.take()
         undiscovered, discovered = self.discovery(now)
         timeout = self.rig.watchdog.observation_timeout_s
         board = self.valve_state
