@@ -1,10 +1,10 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from jamming_control.errors import ConfigError, LimitError
@@ -282,15 +282,18 @@ def test_pinch_jams_first_then_tensions_until_contact() -> None:
     assert s.commands == ()
     # Left: torque 4.0 mN m above its 1.0 mN m start (threshold 3 mN m), which must last the
     # 0.1 s confirm time (the cable moved less than the 1 mm after which it counts at once).
-    # Right: the drive's contact flag counts at once.
+    # Right: the same from 1.3 s, so it counts 0.1 s earlier.
+    s = pinch.step(jammed_fingers(1.3, {'left': (0.0007, 4.0, 0.003, False),
+                                        'right': (0.0008, 2.0, 0.0045, False)}))
+    assert s.commands == ()
     s = pinch.step(jammed_fingers(1.4, {'left': (0.0008, 5.4, 0.005, False),
-                                        'right': (0.0008, 2.0, 0.002, True)}))
+                                        'right': (0.0008, 2.0, 0.0045, False)}))
     assert s.commands == (StopCable('right'),)
     s = pinch.step(jammed_fingers(1.45, {'left': (0.0008, 5.4, 0.005, False),
-                                         'right': (0.0008, 2.0, 0.002, True)}))
+                                         'right': (0.0008, 2.0, 0.0045, False)}))
     assert s.commands == ()
     s = pinch.step(jammed_fingers(1.5, {'left': (0.0008, 5.4, 0.005, False),
-                                        'right': (0.0008, 2.0, 0.002, True)}))
+                                        'right': (0.0008, 2.0, 0.0045, False)}))
     assert s.commands == (StopCable('left'),)
     assert s.outcome is not None
     assert s.event is Event.BEHAVIOUR_SUCCEEDED
@@ -298,8 +301,24 @@ def test_pinch_jams_first_then_tensions_until_contact() -> None:
     assert s.outcome.final_mode is Mode.GRASP_HOLD
     assert s.outcome.contact
     assert s.outcome.message == ('pinch grasp holds; left: motor torque rose 4.0 mN m (5.4 N); '
-                                 'right: drive reported contact (2.0 N)')
+                                 'right: motor torque rose 3.5 mN m (2.0 N)')
     assert dict(s.outcome.holds) == {'finger_left': -85000.0, 'finger_right': -85000.0}
+
+
+def test_the_drives_contact_flag_short_of_the_target_is_a_stall_not_a_hold() -> None:
+    # The drive raises it when its travel falls behind its ramp: the motor cannot pull.
+    pinch = PinchBehaviour(RIG)
+    run_pinch_to_tension(pinch)
+    s = pinch.step(jammed_fingers(1.2, {'left': (0.0019, 6.9, 0.0015, True),
+                                        'right': (0.0019, 6.9, 0.0015, False)}))
+    assert s.outcome is not None
+    assert not s.outcome.success
+    assert s.outcome.final_mode is Mode.HOLD
+    assert s.outcome.message == (
+        'finger left cable stalled at 1.9 mm (the drive flagged its travel stuck behind its '
+        'ramp) at 6.9 N, short of the 15.0 N target: the cable or the turnbuckle is blocked '
+        '(check them); the grasp does not hold')
+    assert StopCable('left') in s.commands
 
 
 def test_pinch_stops_at_the_target_tension_and_says_no_contact_was_seen() -> None:
@@ -394,49 +413,125 @@ def test_a_drive_whose_readings_stop_coming_is_not_taken_for_a_stalled_cable() -
     for t in (1.2, 1.6, 2.0, 2.4):
         s = pinch.step(stale(t))
         assert (s.outcome, s.commands) == (None, ()), s.outcome
-    # Fresh readings that show no progress are a stall again.
+    # Fresh readings that show no progress are a stall again, 0.3 s of them: the stall window
+    # starts again with the first fresh one (the quiet time does not count).
+    # (The cable has not moved in this watch, so 3 x 0.3 s.)
     s = pinch.step(jammed_fingers(2.5, {'left': (0.004, 6.6, 0.005, False)}))
+    assert (s.outcome, s.commands) == (None, ())
+    s = pinch.step(jammed_fingers(3.2, {'left': (0.004, 6.6, 0.005, False)}))
+    assert (s.outcome, s.commands) == (None, ())
+    s = pinch.step(jammed_fingers(3.3, {'left': (0.004, 6.6, 0.005, False)}))
     assert s.outcome is not None
     assert s.outcome.message.startswith('finger left cable stalled at 4.0 mm at 6.6 N')
 
 
-def _ramp(pinch: PinchBehaviour, knee_m: float | None, free_n_mm: float, touch_n_mm: float,
-          noise_n: float = 0.0) -> Step:
-    """Tension the left finger at 0.1 mm per 20 ms sample: ``free_n_mm`` N/mm up to the knee,
-    ``touch_n_mm`` after it; a +-``noise_n`` alternating error on every sample."""
+def _arrived(base: Observation, at: float, velocity_m_s: float | None = None) -> Observation:
+    """``base`` with every finger's reading arrived at ``at`` (and a drive velocity)."""
+    fingers = {name: dataclasses.replace(f, received_t_s=at, velocity_m_s=velocity_m_s)
+               for name, f in base.fingers.items()}
+    return dataclasses.replace(base, fingers=fingers)
+
+
+def test_a_drive_node_republishing_its_last_frames_is_not_taken_for_a_stalled_cable() -> None:
+    # A starved simulator (or CAN adapter) sends no encoder or torque frame; the drive node
+    # keeps publishing the last ones: new messages, identical readings. Measured on the sim
+    # stack: a 0.3 s freeze at 1.5 mm ended the pinch "stalled at 1.7 mm at 7.4 N".
+    pinch = PinchBehaviour(RIG, ['left'])
     pinch.step(obs(0.0))
-    pinch.step(jammed_fingers(1.0, {'left': (0.0, 0.0, 0.001, False)}))
+    pinch.step(_arrived(jammed_fingers(1.0, {'left': (0.0015, 6.0, 0.0044, False)}), 1.0))
+    for t in (1.1, 1.2, 1.3, 1.4, 1.5, 1.6):
+        s = pinch.step(_arrived(jammed_fingers(t, {'left': (0.0015, 6.0, 0.0044, False)}), t))
+        assert (s.outcome, s.commands) == (None, ()), s.outcome
+    # The frames come again and the cable moves on.
+    s = pinch.step(_arrived(jammed_fingers(1.7, {'left': (0.0018, 7.0, 0.0052, False)}), 1.7))
+    assert (s.outcome, s.commands) == (None, ())
+
+
+def test_a_reading_that_says_the_drive_moves_while_its_travel_stands_is_not_a_stall() -> None:
+    pinch = PinchBehaviour(RIG, ['left'])
+    pinch.step(obs(0.0))
+    pinch.step(_arrived(jammed_fingers(1.0, {'left': (0.0015, 6.0, 0.0044, False)}), 1.0, 0.005))
+    for i, t in enumerate((1.1, 1.2, 1.3, 1.4, 1.5)):
+        reading = (0.0015, 6.0 + 0.01 * i, 0.0044, False)  # a torque that still changes
+        s = pinch.step(_arrived(jammed_fingers(t, {'left': reading}), t, 0.005))
+        assert (s.outcome, s.commands) == (None, ()), s.outcome
+
+
+def test_a_drive_that_reports_itself_stopped_short_of_the_target_is_a_stall() -> None:
+    # Fresh, changing readings, the drive's velocity 0: the cable is blocked.
+    pinch = PinchBehaviour(RIG, ['left'])
+    pinch.step(obs(0.0))
+    pinch.step(_arrived(jammed_fingers(1.0, {'left': (0.0015, 5.0, 0.0037, False)}), 1.0, 0.005))
+    pinch.step(_arrived(jammed_fingers(1.1, {'left': (0.0019, 6.6, 0.0049, False)}), 1.1, 0.0))
+    step = None
+    for i, t in enumerate((1.2, 1.3, 1.45)):
+        reading = (0.0019 + 1e-7 * i, 6.6 + 0.01 * i, 0.0049, False)
+        step = pinch.step(_arrived(jammed_fingers(t, {'left': reading}), t, 0.0))
+    assert step is not None and step.outcome is not None
+    assert not step.outcome.success
+    assert step.outcome.message == ('finger left cable stalled at 1.9 mm at 6.6 N, short of the '
+                                    '15.0 N target: the cable or the turnbuckle is blocked (check '
+                                    'them); the grasp does not hold')
+
+
+# The free-bending curve of a model ramp: the rig's finger of the model library (its bending
+# takes arm x tip rotation of cable) in series with a cable of 0.2 mm/N (a hand figure); past a
+# knee at KNEE_N the touching finger takes TOUCH_SAVES_MM_N less cable per newton (the sim's
+# 25 mm ball: 0.137 -> 0.071 mm/N).
+CABLE_MM_N = 0.2
+KNEE_N = 10.5
+TOUCH_SAVES_MM_N = 0.066
+
+
+def _model_travel_m(tension_n: float, knee_n: float | None, vacuum_pa: float) -> float:
+    from jamming_sim.rig_models import finger_model
+
+    model = finger_model(RIG.fingers['left'])
+    bend = float(model.tip_rotation(tension_n * model.cable_arm, vacuum_pa)) * model.cable_arm
+    saved = 0.0 if knee_n is None else max(0.0, tension_n - knee_n) * TOUCH_SAVES_MM_N
+    return (CABLE_MM_N * tension_n - saved) / 1000.0 + bend
+
+
+def _ramp(pinch: PinchBehaviour, knee_n: float | None, noise_n: float,
+          vacuum_pa: float = 84_500.0) -> Step:
+    """Tension the left finger at 0.1 mm per 20 ms sample along the model ramp (knee at
+    ``knee_n``, None: none), each tension off by +-``noise_n`` in turn; until an outcome."""
+    tensions = [0.05 * i for i in range(1, 1200)]
+    travels = [_model_travel_m(t, knee_n, vacuum_pa) for t in tensions]
+    pinch.step(obs(0.0))
+    pinch.step(jammed_fingers(1.0, {'left': (0.0, 0.0, 0.0, False)}, -vacuum_pa))
     t, step = 1.0, None
     for i in range(1, 400):
-        x_mm = 0.1 * i
-        knee = knee_m * 1000.0 if knee_m is not None else math.inf
-        tension = free_n_mm * min(x_mm, knee) + touch_n_mm * max(0.0, x_mm - knee)
-        tension += noise_n if i % 2 else -noise_n
+        x = 0.0001 * i
+        tension = float(np.interp(x, travels, tensions)) + (noise_n if i % 2 else -noise_n)
         t = round(t + 0.02, 3)
-        step = pinch.step(jammed_fingers(t, {'left': (x_mm / 1000.0, tension, 0.001, False)}))
+        step = pinch.step(jammed_fingers(t, {'left': (x, tension, 0.0, False)}, -vacuum_pa))
         if step.outcome is not None:
             return step
     assert step is not None
     return step
 
 
-def test_a_pinch_confirms_contact_where_the_tension_per_millimetre_of_cable_rises() -> None:
-    # Free bending at 2 N/mm, then the finger meets the object at 4 mm and stiffens to 6 N/mm
-    # (hand figures): 15 N is reached at 4 + (15 - 8) / 6 = 5.17 mm. The 1.5 mm window's
-    # least-squares slope first passes 1.5 x 2 = 3 N/mm 0.6 mm past the knee.
-    s = _ramp(PinchBehaviour(RIG, ['left']), 0.004, 2.0, 6.0)
+def test_a_pinch_confirms_contact_where_the_tension_leaves_the_free_bending_curve() -> None:
+    s = _ramp(PinchBehaviour(RIG, ['left'], target_tension_n=30.0), KNEE_N, noise_n=0.3)
     assert s.outcome is not None and s.outcome.success, s.outcome
     assert s.outcome.contact
-    found = re.fullmatch(r'pinch grasp holds; left: target tension 15\.0 N reached, contact at '
-                         r'(\S+) mm \(tension-vs-travel slope 2\.0 -> (\S+) N/mm\) \(\S+ N\)',
-                         s.outcome.message)
+    found = re.fullmatch(
+        r'pinch grasp holds; left: target tension 30\.0 N reached, contact at (\S+) mm of cable '
+        r'\((\S+) mm past the slack\), (\S+) N \(the tension ran (\S+) N above the free-bending '
+        r'curve at (\S+) mm, (\S+) N\) \(\S+ N\)', s.outcome.message)
     assert found, s.outcome.message
-    assert 4.3 <= float(found.group(1)) <= 5.0
-    assert float(found.group(2)) >= 3.0
+    # The knee of a calibration over 1.1 mm of 0.1 mm samples with +-0.3 N: within 0.5 mm.
+    knee_mm = _model_travel_m(KNEE_N, None, 84_500.0) * 1000.0  # 2.37 mm
+    assert abs(float(found.group(1)) - knee_mm) <= 0.5
+    assert abs(float(found.group(3)) - KNEE_N) <= 1.5  # 0.5 mm at ~3 N/mm
+    assert float(found.group(4)) >= 1.0
+    assert float(found.group(5)) > float(found.group(1))
 
 
-def test_a_steady_tension_ramp_with_noise_is_not_taken_for_contact() -> None:
-    s = _ramp(PinchBehaviour(RIG, ['left']), None, 4.0, 0.0, noise_n=0.5)
+def test_a_jammed_finger_bending_freely_to_the_target_is_not_taken_for_contact() -> None:
+    # Its slope falls from 4.8 to 3.0 N/mm as the stacks slip at 8.8 N: not a contact.
+    s = _ramp(PinchBehaviour(RIG, ['left'], target_tension_n=30.0), None, noise_n=0.5)
     assert s.outcome is not None and s.outcome.success
     assert not s.outcome.contact
     assert 'did not confirm contact' in s.outcome.message

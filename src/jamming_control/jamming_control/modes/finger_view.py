@@ -18,7 +18,12 @@ topics, so the rig and the sim give the same view:
   (``Finger.tip_force_stiffness``);
 - slip regime: UNJAMMED when vented, else PRE_SLIP / TRANSITION / FULL_SLIP by how many stacks
   have no moment left before they slip in the present loading direction
-  (``finger_history.moment_range``).
+  (``finger_history.moment_range``);
+- free bending (:class:`FreeBending`, for contact detection): how much cable the finger's own
+  bending takes at each tension while it touches nothing (``arm * tip rotation``), and the
+  tension at which its stacks start to slip. The cable's own stretch is not in the model (the rig
+  description has no cable stiffness); the grasps measure it on the drive (see
+  :mod:`jamming_control.modes.behaviours.grasp`).
 
 Deterministic for a given sequence of calls; the models are built once (raises
 ``ModelInputError`` for a non-physical finger). Thread-safety: none (stateful); call it from one
@@ -33,11 +38,12 @@ from enum import IntEnum
 
 import numpy as np
 from jamming_sim.model import finger_history
+from jamming_sim.model.finger import Finger
 from jamming_sim.model.materials import ATMOSPHERIC_PRESSURE
 from jamming_sim.rig_description import RigDescription
 from jamming_sim.rig_models import finger_model
 
-__all__ = ['FingerPrediction', 'FingerPredictor', 'Regime']
+__all__ = ['FingerPrediction', 'FingerPredictor', 'FreeBending', 'Regime', 'free_bending']
 
 
 class Regime(IntEnum):
@@ -57,6 +63,54 @@ class FingerPrediction:
     tip_stiffness_n_m: float
     regime: Regime
     vacuum_pa: float  # the pressure difference the model was given, Pa (>= 0)
+
+
+@dataclass(frozen=True)
+class FreeBending:
+    """A finger bending freely (touching nothing) at one vacuum: cable it takes per tension.
+
+    ``tensions_n`` (increasing, from 0) and ``finger_travel_m``: the cable the finger's bending
+    takes, ``arm * tip rotation`` (m), at those tensions (the model's pure end moment
+    ``M = T arm``, slip-limited stacks). ``slip_tension_n``: the lowest tension at which a jammed
+    stack starts to slip (``mu P b H l / 3 / arm``, the model's ESTIMATE; 0 when vented): below
+    it the jammed finger is its stiffest (cohesive stacks). ``vacuum_pa``: the pressure
+    difference (Pa, >= 0) the model was given.
+    """
+
+    vacuum_pa: float
+    slip_tension_n: float
+    tensions_n: tuple[float, ...]
+    finger_travel_m: tuple[float, ...]
+
+    def travel_m(self, tension_n: float) -> float:
+        """Cable (m) the finger's free bending takes at ``tension_n`` (linear beyond the table)."""
+        ts, xs = self.tensions_n, self.finger_travel_m
+        if tension_n <= ts[-1]:
+            return float(np.interp(max(tension_n, 0.0), ts, xs))
+        slope = (xs[-1] - xs[-2]) / (ts[-1] - ts[-2])
+        return xs[-1] + slope * (tension_n - ts[-1])
+
+    def compliance_m_per_n(self, low_n: float, high_n: float) -> float:
+        """Secant cable per newton (m/N) of the free bending between two tensions."""
+        if high_n <= low_n:
+            raise ValueError(f'compliance needs low < high, got {low_n} and {high_n} N')
+        return (self.travel_m(high_n) - self.travel_m(low_n)) / (high_n - low_n)
+
+
+def free_bending(model: Finger, vacuum_pa: float, max_tension_n: float,
+                 points: int = 200) -> FreeBending:
+    """The model's :class:`FreeBending` of ``model`` at ``vacuum_pa`` (Pa >= 0) up to 2 x max.
+
+    :raises ModelInputError: a vacuum outside 0..101.325 kPa.
+    """
+    vacuum = min(max(vacuum_pa, 0.0), ATMOSPHERIC_PRESSURE)
+    arm = model.cable_arm
+    tensions = np.linspace(0.0, 2.0 * max(max_tension_n, 1.0), points)
+    rotation = model.tip_rotation(tensions * arm, vacuum)
+    slip = model.segment_slip_moment_per_pa[model.segment_is_stack] * vacuum / arm
+    return FreeBending(vacuum_pa=vacuum, slip_tension_n=float(np.min(slip)) if slip.size else 0.0,
+                       tensions_n=tuple(float(t) for t in tensions),
+                       finger_travel_m=tuple(float(arm * r) for r in rotation))
 
 
 class FingerPredictor:

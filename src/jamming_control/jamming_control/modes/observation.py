@@ -79,7 +79,9 @@ class FingerObservation:
     ``contact`` is the drive's own contact flag; ``detail`` names active drive errors;
     ``received_t_s`` is when the drive's reading arrived (same steady clock as
     ``Observation.t_s``; None: unknown), so a reading that stopped coming is not taken for a
-    cable that stopped moving.
+    cable that stopped moving; ``velocity_m_s`` is the cable speed the drive reports (its motor
+    velocity estimate times the travel per motor revolution; None: not known), so a republished
+    old reading (the drive says it moves, the travel does not change) is not taken for one.
     """
 
     travel_m: float
@@ -89,6 +91,7 @@ class FingerObservation:
     link: Link = Link.CONNECTED
     detail: str = ''
     received_t_s: float | None = None
+    velocity_m_s: float | None = None
 
 
 @dataclass(frozen=True)
