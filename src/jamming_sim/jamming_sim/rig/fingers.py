@@ -74,7 +74,10 @@ class FingerParams:
     cable_slack_m: float = 0.0
     contact_stiffness_n_m: float = 2.0e3  # Ecoflex 00-10 fingertip pad on the object
     slip_limited: bool = True
-    vacuum_step_pa: float = 1_000.0
+    # The law follows the chamber within 50 Pa (rebuilds stay capped by relinearize_period_s),
+    # so a sweep at a settled vacuum runs on its own law: at 1 kPa the law could stay up to
+    # 1 kPa short of a settled chamber and a characterization fitted mu 1-5 % low.
+    vacuum_step_pa: float = 50.0
     relinearize_period_s: float = 0.02
     table_points: int = 48
     contact_points: int = 60
