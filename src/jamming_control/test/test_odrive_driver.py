@@ -122,6 +122,17 @@ def test_a_tension_target_sends_the_hand_computed_torque(rig: Rig) -> None:
     assert rig.driver.snapshots()['thumb'].tension_n == pytest.approx(10.0, rel=1e-5)
 
 
+def test_a_travel_read_back_a_hair_beyond_a_limit_is_sent_as_the_limit(rig: Rig) -> None:
+    # Holding where the cable is, at the -2 mm limit: the encoder estimate carries float noise.
+    rig.driver.arm('index', ControlMode.POSITION_CONTROL)
+    rig.driver.set_travel('index', -0.002 - 3e-10)
+    wait_for(lambda: rig.emulator.axis(0).input_pos != 0.0, 1.0)
+    assert rig.emulator.axis(0).input_pos == pytest.approx(-5.0, abs=1e-9)  # -2 mm x 2.5 rev/mm
+    with pytest.raises(LimitError, match=r"finger 'index': travel -0.002002 m outside the limits "
+                       r'\[-0.002000, 0.004000\] m; nothing sent'):
+        rig.driver.set_travel('index', -0.002 - 2e-6)  # 2 um beyond: refused
+
+
 def test_targets_outside_the_limits_send_no_frame(rig: Rig) -> None:
     rig.driver.arm('index', ControlMode.POSITION_CONTROL)
     before = rig.emulator.frames_in

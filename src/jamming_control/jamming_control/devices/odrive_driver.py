@@ -175,6 +175,12 @@ _REPLIES = {
 
 
 SEND_TIMEOUT_S = 0.1
+#: A travel command this close beyond a travel limit (m) is sent as the limit: a travel read
+#: back at a limit and sent again (holding where the cable is) carries the encoder estimate's
+#: float noise (seen: "travel -0.000000 m outside the limits [0.000000, 0.040000] m" as a
+#: drive armed at home). 1 um is about 12 encoder counts of the rig's 1.4 mm/rev turnbuckle at
+#: 16384 counts/rev; anything further out is refused as before.
+TRAVEL_LIMIT_SLACK_M = 1e-6
 """How long one frame may wait for the adapter to take it (python-can's write timeout)."""
 
 
@@ -451,11 +457,14 @@ class ODriveTurnbuckles:
             raise LimitError(
                 f'finger {name!r}: travel must be a finite number of m, got {travel_m!r}'
             )
-        if not low <= travel_m <= high:
+        if not low - TRAVEL_LIMIT_SLACK_M <= travel_m <= high + TRAVEL_LIMIT_SLACK_M:
             raise LimitError(
                 f'finger {name!r}: travel {travel_m:.6f} m outside the limits '
                 f'[{low:.6f}, {high:.6f}] m; nothing sent'
             )
+        # A travel read back at a limit (holding where the cable is, e.g. at home after a
+        # release) can sit a few nanometres beyond it: it is sent as the limit itself.
+        travel_m = min(max(float(travel_m), low), high)
         if not math.isfinite(velocity_ff_m_s):
             raise LimitError(f'finger {name!r}: velocity feed-forward must be finite')
         tr = cfg.transmission

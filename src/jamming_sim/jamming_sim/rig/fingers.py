@@ -27,7 +27,23 @@ bending towards +v, as in :mod:`jamming_sim.model.finger`):
       theta_tip = theta_free(M_c) + dM (C - A1^2 / (A2 + 1/k_o))
       T = T_c + (delta_e - delta_c) / (1/k_c + arm^2 (C - A1^2/(A2 + 1/k_o)))
 
-  so the cable stiffens on contact: the motor sees the tension (and the stall) rise;
+  so the cable stiffens on contact: the motor sees the tension (and the stall) rise. How much
+  (reasoning; the paper gives no tension-travel curve, so the size rests on the ESTIMATES
+  below): relative to the free slope at the same load, never by more than the series cable
+  allows (``k_c``). A point contact blocks the finger's deflection at ``s_c`` but neither its
+  rotation there nor the bending of the part beyond it (``C - A1^2 / (A2 + 1/k_o)`` keeps
+  ``int_s_c^L ds / EI`` and a quarter of the proximal compliance for a uniform finger), and the
+  pad is negligible against ``A2`` for a slid finger (1/k_o = 0.5 mm/N, A2 ~ 18 mm/N). On the
+  config finger and the 25 mm ball at 85 kPa: 4.8 N/mm while the jammed stacks stick, 3.0 N/mm
+  once they slip (8.8 N, before the ball is reached at 10.5 N), 3.7 N/mm in contact; the
+  cable's own 0.2 mm/N takes 59 % (slid) to 96 % (stuck) of the travel. So the slope RISES
+  at contact against the slope just before it (+25 %), but stays below the jammed finger's
+  first, pre-slip slope: a contact detector must compare with the free-bending curve at the
+  same tension, not with the start of the pull. Not modelled (a known simplification): the part
+  of the finger below the contact whose moment falls after contact (base side of
+  ``s* = s_c - dM/F``) would re-stick to its jammed stiffness (the load history's unloading
+  branch); estimated on the same case, the slope in contact would be 3.78 instead of 3.70
+  N/mm and the contact force 54 % larger per newton of cable;
 * motor load: the cable tension reaches the rotor as the load torque
   ``tau_L = T / torque_to_tension_n_per_nm`` (rig description), opposing tightening.
 
