@@ -10,12 +10,14 @@ What every driver node does, implemented once here:
 - ``~/connection`` (latched) and ``/diagnostics`` report the link: connected, lost (with the
   cause), reconnect count, garbage and timeout counters;
 - a watchdog on the steady clock: once armed by a command or a heartbeat from the supervisor
-  (``heartbeat_topic``), silence for ``watchdog_timeout_s`` takes the device to its safe state;
+  (``heartbeat_topic``), silence for ``watchdog_timeout_s`` takes the device to its safe state
+  (checked after every poll, or every :data:`WATCHDOG_CHECK_S` when the poll is slower);
 - pure-layer errors are converted once, here, into failed responses and diagnostics.
 
-Threading: timers and service callbacks share the node's default (mutually exclusive) callback
-group, so they never run concurrently; the turnbuckle node's action runs in a reentrant group
-and only touches shared state under its lock. The drivers are thread-safe in any case.
+Threading: every driver node runs on a SingleThreadedExecutor (:func:`run_node`), so timers and
+service callbacks never run concurrently; the turnbuckle node's action is a coroutine and its
+blocking work runs on per-finger worker threads that touch shared state under its lock. The
+drivers are thread-safe in any case.
 """
 
 from __future__ import annotations
@@ -55,6 +57,11 @@ from jamming_interfaces.msg import Connection
 LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: While active, the watchdog is checked at least this often, s: after every poll when the
+#: poll is at least this frequent (no timer of its own: one wake-up less per check), else by a
+#: timer of this period.
+WATCHDOG_CHECK_S = 0.05
 
 #: At process exit a driver waits this long for the supervisor (the publishers of its heartbeat
 #: topic) to stop first, so the supervisor's last commands still land; then it goes safe, s.
@@ -127,6 +134,7 @@ class DriverNode(LifecycleNode):
         self._active = False
         self._configured = False
         self._poll_timer: Any = None
+        self._watchdog_timer: Any = None
         self._watchdog_last: float | None = None
         self._watchdog_tripped = ''
         self._last_report: LinkReport | None = None
@@ -136,7 +144,6 @@ class DriverNode(LifecycleNode):
         self.connection_pub = self.create_publisher(Connection, '~/connection', LATCHED_QOS)
         self.create_subscription(Header, self.heartbeat_topic, self._on_heartbeat, 10)
         self.create_timer(self.diagnostics_period_s, self.publish_diagnostics, clock=self._steady)
-        self.create_timer(0.05, self._check_watchdog, clock=self._steady)
         self._autostart_timer: Any = None
         if self.autostart:
             self._autostart_timer = self.create_timer(0.0, self._do_autostart)
@@ -214,6 +221,9 @@ class DriverNode(LifecycleNode):
                 self.get_fully_qualified_name()))
         self._poll_timer = self.create_timer(1.0 / self.poll_rate_hz, self._poll,
                                              clock=self._steady)
+        if self.watchdog_timeout_s > 0.0 and 1.0 / self.poll_rate_hz > WATCHDOG_CHECK_S:
+            self._watchdog_timer = self.create_timer(WATCHDOG_CHECK_S, self._check_watchdog,
+                                                     clock=self._steady)
         self._active = True
         return super().on_activate(state)
 
@@ -291,6 +301,9 @@ class DriverNode(LifecycleNode):
         if self._poll_timer is not None:
             self.destroy_timer(self._poll_timer)
             self._poll_timer = None
+        if self._watchdog_timer is not None:
+            self.destroy_timer(self._watchdog_timer)
+            self._watchdog_timer = None
 
     def _safe_close(self) -> None:
         try:
@@ -323,6 +336,8 @@ class DriverNode(LifecycleNode):
                 self.get_logger().warning(f'poll: {text}', throttle_duration_sec=10.0)
             self._last_poll_error = kind
         self.publish_connection()
+        if self._watchdog_timer is None:
+            self._check_watchdog()
 
     # ---------------------------------------------------------------- commands
     def require_active(self) -> None:
