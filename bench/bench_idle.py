@@ -30,6 +30,7 @@ Usage: python bench/bench_idle.py [--seconds 60] [--skip-load] [--skip-demo] [--
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import itertools
 import json
@@ -100,8 +101,31 @@ def node_pids(root: int) -> dict[str, int]:
     return found
 
 
+def _descendants(root: int) -> list[int]:
+    out: list[int] = []
+    stack = [root]
+    while stack:
+        for child in _children(stack.pop()):
+            out.append(child)
+            stack.append(child)
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0] != 'Z'
+    except OSError:
+        return False
+
+
 def stop(process: subprocess.Popen[Any], grace_s: float = 20.0) -> None:
-    """SIGINT the process group (drivers go safe), then SIGKILL what is left after ``grace_s``."""
+    """SIGINT the process group (drivers go safe), then SIGKILL what is left after ``grace_s``.
+
+    What is left includes the processes below it in sessions of their own (``jamming up``
+    starts every node in its own): they are SIGTERMed, then SIGKILLed, by pid, so no node
+    outlives the bench.
+    """
+    below = _descendants(process.pid)
     if process.poll() is None:
         os.killpg(process.pid, signal.SIGINT)
         try:
@@ -109,6 +133,17 @@ def stop(process: subprocess.Popen[Any], grace_s: float = 20.0) -> None:
         except subprocess.TimeoutExpired:
             os.killpg(process.pid, signal.SIGKILL)
             process.wait()
+    left = [pid for pid in below if _alive(pid)]
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        for pid in left:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, sig)
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and any(_alive(pid) for pid in left):
+            time.sleep(0.1)
+        left = [pid for pid in left if _alive(pid)]
+        if not left:
+            return
 
 
 def busy_loop() -> subprocess.Popen[Any]:
@@ -474,6 +509,11 @@ def main() -> int:
     args = parser.parse_args()
     if args.floor:
         return floor_main(args.floor)
+    # Started in the background by a non-interactive shell, SIGINT is ignored and every child
+    # would inherit that (then `jamming up` could not be stopped with it); SIGTERM ends the
+    # bench through its finally blocks, which stop the stack.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, lambda _signo, _frame: sys.exit(143))
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     lease = harness.lease_domain()
     os.environ['ROS_DOMAIN_ID'] = str(lease.domain_id)
