@@ -218,6 +218,9 @@ class Observer:
         A node's ``<node>_taker`` (a second node in the same process whose subscriptions no
         executor spins: the mode manager's data topics) counts as the node's own.
         """
+        deadline = time.monotonic() + 10.0  # 'up' can come before discovery shows the node
+        while node not in self.node.get_node_names() and time.monotonic() < deadline:
+            time.sleep(0.1)
         pubs = self.node.get_publisher_names_and_types_by_node(node, '/')
         subs = self.node.get_subscriber_names_and_types_by_node(node, '/')
         if f'{node}_taker' in self.node.get_node_names():
