@@ -52,7 +52,7 @@ def _leak_status(stack: SystemStack, line: str, timeout: float,
     deadline = time.monotonic() + timeout
     seen: dict[str, str] = {}
     while time.monotonic() < deadline:
-        for array in reversed(list(stack.diagnostics.messages)):
+        for _, array in reversed(list(stack.diagnostics.history)):
             for status in array.status:
                 if status.name.endswith(f': leak {line}'):
                     seen = {kv.key: kv.value for kv in status.values}

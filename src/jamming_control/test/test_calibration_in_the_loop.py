@@ -195,3 +195,18 @@ def test_a_noisy_jammed_hold_without_a_leak_raises_no_alarm_for_a_minute(
         levels |= {a.level for a in monitor.leaks.values()}
     assert levels == {OK}
     assert FAULT not in levels
+
+
+def test_a_calibrated_pinch_that_lifts_before_its_lines_settled_raises_no_leak_alarm(
+        fast: tuple[RigDescription, CalibratedRig]) -> None:
+    desc, calibrated = fast
+    monitor = FaultMonitor(calibrated)
+    loop = _loop(desc, noise_pa=150.0)
+    outcome, fault, _ = loop.run(PinchBehaviour(calibrated), monitor)
+    assert fault is None and outcome is not None and outcome.success, outcome
+    levels: set[str] = set()
+    for _ in range(30):  # the holds began while the lines still settled onto the target
+        fault, _ = loop.hold(monitor, dict(outcome.holds), 1.0)
+        assert fault is None, fault.reason
+        levels |= {a.level for a in monitor.leaks.values()}
+    assert levels == {OK}, {n: a.message for n, a in monitor.leaks.items()}

@@ -26,6 +26,7 @@ Units: s, gauge Pa, Pa/s. Not thread-safe (one per line, fed from one thread).
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -88,19 +89,32 @@ class LeakEstimator:
         slope = sum((p[0] - mt) * (p[1] - my) for p in pts) / stt
         return slope, math.sqrt(stt / n)
 
-    def _edges_loss(self, sign: float) -> tuple[float, float]:
-        """(|p| lost per second between the window's edges, their time apart), edges = 10 %."""
-        t0, t1 = self._samples[0][0], self._samples[-1][0]
+    def _fed_terms(self, sign: float) -> tuple[float, float] | None:
+        """(mean |p_r| - |p|, |p| lost per second) over one interval; None if too short.
+
+        The interval runs between the centres ``ta``, ``tb`` of the window's first and last
+        10 % (whose averages give |p| there, against the sensor's noise); the difference is
+        integrated (trapezoids) over the same interval, so the two terms of the mass balance
+        cover the same time even while the chamber still settles.
+        """
+        samples = [s for s in self._samples if math.isfinite(s[2])]
+        if len(samples) < 3:
+            return None
+        t0, t1 = samples[0][0], samples[-1][0]
         edge = 0.1 * (t1 - t0)
-        first = [(s[0], s[1]) for s in self._samples if s[0] <= t0 + edge]
-        last = [(s[0], s[1]) for s in self._samples if s[0] >= t1 - edge]
-        ta = sum(x[0] for x in first) / len(first)
-        tb = sum(x[0] for x in last) / len(last)
-        pa = sign * sum(x[1] for x in first) / len(first)
-        pb = sign * sum(x[1] for x in last) / len(last)
+        first = [s for s in samples if s[0] <= t0 + edge]
+        last = [s for s in samples if s[0] >= t1 - edge]
+        ta = sum(s[0] for s in first) / len(first)
+        tb = sum(s[0] for s in last) / len(last)
         if tb <= ta:
-            return 0.0, 0.0
-        return -(pb - pa) / (tb - ta), tb - ta
+            return None
+        pa = sign * sum(s[1] for s in first) / len(first)
+        pb = sign * sum(s[1] for s in last) / len(last)
+        inner = [(s[0], sign * (s[2] - s[1])) for s in samples if ta <= s[0] <= tb]
+        if len(inner) < 2:
+            return None
+        area = sum(0.5 * (a[1] + b[1]) * (b[0] - a[0]) for a, b in itertools.pairwise(inner))
+        return area / (inner[-1][0] - inner[0][0]), -(pb - pa) / (tb - ta)
 
     def assess(self, baseline_rate_pa_s: float, baseline_pressure_pa: float, lose_pa: float,
                warn_factor: float = 3.0, fault_horizon_s: float = 60.0,
@@ -165,27 +179,28 @@ class LeakEstimator:
         with its inlet closed). Over the window: ``R = baseline + (mean(|p_r| - |p|) -
         s offset) / tau_in + loss``, ``offset`` the calibrated settled regulator-minus-chamber
         difference (it holds the baseline leak's share and the sensors' relative bias) and
-        ``loss`` the |p| lost per second between the window's edges. Resolved once the window
-        is full; a rate counts over ``max(warn_factor x baseline, baseline + 3 counts /
-        tau_in)``. The hold is lost only if the fed equilibrium ``|p_r| / (1 + G_leak/G_in)``
-        (``G_leak/G_in = R tau_in / |p|``) is under ``lose_pa``: after ``tau ln((|p| - |p_ss|)
-        / (lose_pa - |p_ss|))``, ``tau = tau_in / (1 + G_leak/G_in)``; else never. A regulator
+        ``loss`` the |p| lost per second, both over the same interval (:meth:`_fed_terms`).
+        Resolved once the window is full; a rate counts over ``max(warn_factor x baseline,
+        baseline + 3 counts / tau_in)``. The hold is lost only if the fed equilibrium
+        ``|p_r| / (1 + G_leak/G_in)`` (``G_leak/G_in = R tau_in / |p|``) is under ``lose_pa``:
+        after ``tau ln((|p| - |p_ss|) / (lose_pa - |p_ss|))``, ``tau = tau_in / (1 +
+        G_leak/G_in)``; else never. A regulator
         whose own reading is more than ``max(3 counts, 2 %)`` off ``setpoint_pa``, away from
         it toward ambient, stopped regulating: cause 'regulator', the rate is the chamber's
         loss and the time its linear extrapolation.
         """
-        samples = [s for s in self._samples if math.isfinite(s[2])]
         p_now = self._samples[-1][1]
         sign = -1.0 if (setpoint_pa < 0.0 if math.isfinite(setpoint_pa) else p_now < 0.0) \
             else 1.0
         span = self._samples[-1][0] - self._samples[0][0]
         floor = 3.0 * self.resolution_pa / tau_in
-        if len(samples) < 3 or span < 0.9 * self.window_s:
+        terms = self._fed_terms(sign) if span >= 0.9 * self.window_s else None
+        if terms is None:
             return LeakAssessment(OK, 0.0, baseline, math.inf, '', False,
                                   f'{self.line}: leak not resolved yet (window filling, '
                                   f'baseline {baseline:.3g} Pa/s)')
-        loss, _ = self._edges_loss(sign)
-        reg_now = samples[-1][2]
+        diff, loss = terms
+        reg_now = next(s[2] for s in reversed(self._samples) if math.isfinite(s[2]))
         if math.isfinite(setpoint_pa):
             off = sign * (setpoint_pa - reg_now)  # > 0: the regulator is short of its setpoint
             band = max(3.0 * self.resolution_pa, 0.02 * abs(setpoint_pa))
@@ -198,7 +213,6 @@ class LeakEstimator:
                           'follows; not a leak: check the regulator and its supply')
                 return self._judged(rate, baseline, time_to_lose, 'regulator', lose_pa,
                                     fault_horizon_s, detail)
-        diff = sum(sign * (s[2] - s[1]) for s in samples) / len(samples)
         rate = max(baseline + (diff - sign * offset_pa) / tau_in + loss, 0.0)
         if rate <= max(warn_factor * baseline, baseline + floor):
             return LeakAssessment(OK, rate, baseline, math.inf, '', True,
