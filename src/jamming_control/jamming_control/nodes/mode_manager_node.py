@@ -75,6 +75,11 @@ from jamming_control.modes.observation import (
 )
 from jamming_control.modes.periodic import Periodic
 from jamming_control.nodes.driver_base import LATCHED_QOS, run_node
+from jamming_control.nodes.mode_manager_calibration import (
+    leak_diagnostics,
+    regulator_readings,
+    setup_calibration,
+)
 from jamming_control.nodes.mode_manager_commands import CommandSender
 from jamming_control.nodes.mode_manager_goals import GoalServers, Request
 from jamming_control.nodes.mode_manager_safety import SafeReport
@@ -101,6 +106,8 @@ class ModeManagerNode(GoalServers, Node):
             self.rig: RigDescription = load_rig_description(path)
         except JammingSimError as error:
             raise JammingControlError(str(error)) from error
+        # Read-only `calibration` (+ leak_* settings) parameters; a CalibratedRig when given.
+        self.rig, leak_settings = setup_calibration(self, params, self.rig)
         self.heartbeat_period = 1.0 / params.floating(
             'heartbeat_rate_hz', 10.0, 'supervisor heartbeat the drivers watch, Hz', 1.0, 100.0)
         self.state_period = 1.0 / params.floating(
@@ -122,7 +129,7 @@ class ModeManagerNode(GoalServers, Node):
         # Re-entrant: a service future that is already done runs its callback inside _pump.
         self.lock = threading.RLock()
         self.machine = ModeMachine(Mode.STARTING)
-        self.monitor = bh.FaultMonitor(self.rig)
+        self.monitor = bh.FaultMonitor(self.rig, leak_settings)
         self.predictor = FingerPredictor(self.rig)  # the model in the loop (not /sim/*)
         self.requests: deque[Request] = deque()
         self.goal_requests: dict[bytes, Request] = {}
@@ -328,7 +335,8 @@ class ModeManagerNode(GoalServers, Node):
             self._apply(Event.DRIVER_RECONNECTED, obs)
 
     def _check_faults(self, obs: Observation) -> None:
-        fault = self.monitor.check(obs, self.holds)
+        fault = self.monitor.check(obs, self.holds,
+                                   regulator_readings(self.topics.regulator_state, self.rig))
         if fault is None or self.machine.mode in (Mode.FAULT, Mode.ESTOP):
             return
         self.get_logger().error(f'fault: {fault.reason}')
@@ -488,9 +496,10 @@ class ModeManagerNode(GoalServers, Node):
         self.state_pub.publish(grasper_state(
             self.rig, header, mode, behaviour, self.phase, fault, obs, self.topics,
             self.predictor))
-        self.diagnostics_pub.publish(mode_diagnostics(
-            self.get_name(), header, mode, behaviour, self.phase, fault, obs,
-            self.discovery_s))
+        diagnostics = mode_diagnostics(self.get_name(), header, mode, behaviour, self.phase,
+                                       fault, obs, self.discovery_s)
+        diagnostics.status.extend(leak_diagnostics(self.get_name(), self.monitor, self.rig))
+        self.diagnostics_pub.publish(diagnostics)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -221,10 +221,13 @@ class DriverTopics:
             msg = slot.msg
             if msg is None:
                 continue
+            # The cable speed the drive reports (motor velocity x travel per motor revolution).
+            velocity = (msg.motor_velocity_rad_s / (2.0 * math.pi)
+                        * self.rig.fingers[name].travel_per_motor_rev_m)
             fingers[name] = FingerObservation(
                 travel_m=msg.cable_travel_m, tension_n=msg.cable_tension_n,
                 torque_nm=msg.motor_torque_nm, contact=msg.contact, link=link, detail=detail,
-                received_t_s=slot.at)
+                received_t_s=slot.at, velocity_m_s=velocity)
         return Observation(t_s=now, lines=lines, fingers=fingers, valve_board=board_link,
                            valve_board_detail=board_detail, undiscovered=undiscovered,
                            discovered=discovered)
