@@ -36,7 +36,7 @@ STATUS_SUCCEEDED, STATUS_ABORTED = 4, 6
 JAM_VACUUM_PA = 85_000.0  # behaviour.jam_vacuum_pa of config/rig_sim.yaml
 CLEARANCE_M = 0.002  # GraspParams.clearance_m (the sim's documented set-up)
 CABLE_STIFFNESS_N_M = 5.0e3  # FingerParams.cable_stiffness_n_m (the sim's documented ESTIMATE)
-KNEE_TOLERANCE_M = 0.8e-3  # measured spread of the knee: 1.8 .. 3.1 mm past the slack
+KNEE_TOLERANCE_M = 1.0e-3  # measured: 1.7 .. 3.2 mm past the slack (27 pinches, 54 knees)
 CONTACT = re.compile(r'(left|right): target tension 30\.0 N reached, contact at (\S+) mm of '
                      r'cable \((\S+) mm past the slack\), (\S+) N')
 
@@ -159,13 +159,13 @@ def test_a_pinch_names_each_finger_that_confirmed_contact_at_the_geometric_first
     assert truth.grasp_held
     travel, tension = first_touch_past_slack_m(soft.rig)
     confirmed = {m.group(1): m for m in CONTACT.finditer(wrapped.result.message)}
+    assert wrapped.result.contact, wrapped.result.message
+    assert sorted(confirmed) == ['left', 'right'], wrapped.result.message
     for finger, found in confirmed.items():
         past = float(found.group(3)) / 1000.0
         assert abs(past - travel) <= KNEE_TOLERANCE_M, (finger, past, travel)
+        # measured 7.6 .. 13.0 N against 10.5 N
         assert abs(float(found.group(4)) - tension) <= 4.0, (finger, found.group(4), tension)
-    assert wrapped.result.contact == (len(confirmed) == 2)
-    if not wrapped.result.contact:
-        assert 'the drives did not confirm contact on every finger' in wrapped.result.message
 
 
 def test_a_pinch_without_an_object_confirms_no_contact(soft: Any) -> None:
@@ -232,12 +232,15 @@ def test_a_cable_that_truly_stalls_fails_naming_finger_travel_and_tension(soft: 
     assert wrapped.status == STATUS_ABORTED
     assert not wrapped.result.success
     assert 'holds' not in wrapped.result.message
-    found = re.search(r'finger left cable stalled at (\S+) mm( \([^)]*\))? at (\S+) N, short of '
-                      r'the 30\.0 N target: the cable or the turnbuckle is blocked \(check '
-                      r'them\); the grasp does not hold', wrapped.result.message)
+    # Bound at once: the cable hardly moved; the drive's "tension" is its motor torque, which
+    # the binding drive train takes (41 N read), and the message says so.
+    found = re.fullmatch(
+        r'finger left cable stalled at (\S+) mm( \(the drive flagged its travel stuck behind its '
+        r'ramp\))? (at (\S+) N, short of the 30\.0 N target|reading (\S+) N \(the motor torque '
+        r'of a drive that does not move the cable, not its tension; target 30\.0 N\)): the '
+        r'cable or the turnbuckle is blocked \(check them\); the grasp does not hold',
+        wrapped.result.message)
     assert found, wrapped.result.message
-    # Bound at once: the cable hardly moved (the tension read is the motor's torque, which
-    # a binding drive train takes, so it says nothing about the cable).
     assert float(found.group(1)) < 1.0
-    assert math.isfinite(float(found.group(3)))
+    assert math.isfinite(float(found.group(4) or found.group(5)))
     assert wrapped.result.final_mode == 'HOLD'

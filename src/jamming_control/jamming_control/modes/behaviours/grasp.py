@@ -465,8 +465,14 @@ class _GraspBehaviour(Behaviour):
                                      defaults.contact_stall_time_s)
                 if found is not None and found[0] == 'stall':
                     self._emit(StopCable(name))
-                    return (f'finger {name} {found[1]} at {finger.tension_n:.1f} N, short of the '
-                            f'{self.target_tension_n:.1f} N target: the cable or the turnbuckle '
+                    short = (finger.tension_n
+                             < self.target_tension_n - defaults.tension_tolerance_n)
+                    reading = (f'at {finger.tension_n:.1f} N, short of the '
+                               f'{self.target_tension_n:.1f} N target' if short else
+                               f'reading {finger.tension_n:.1f} N (the motor torque of a drive '
+                               f'that does not move the cable, not its tension; target '
+                               f'{self.target_tension_n:.1f} N)')
+                    return (f'finger {name} {found[1]} {reading}: the cable or the turnbuckle '
                             'is blocked (check them); the grasp does not hold')
                 if found is not None:
                     watch.done = watch.contact = True
