@@ -23,9 +23,6 @@ from system_stack import CONFIG, SystemStack, session_args
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.system]
 
-NODE_SOURCE = (Path(__file__).resolve().parents[1] / 'src/jamming_control/jamming_control/nodes'
-               / 'mode_manager_node.py')
-HOOKED = 'setup_calibration' in NODE_SOURCE.read_text(encoding='utf-8')
 #: WARN within this long of the leak opening (one 3 s estimator window plus a 10 Hz report).
 FLAGGED_WITHIN_S = 5.0
 
@@ -68,8 +65,6 @@ def _leak_status(stack: SystemStack, line: str, timeout: float,
     raise AssertionError(f'no matching leak status of {line} within {timeout} s; last {seen}')
 
 
-@pytest.mark.xfail(not HOOKED, strict=True,
-                   reason='needs the mode manager hooks of requests.md (h18 -> h15)')
 def test_a_calibrated_stack_watches_held_lines_and_flags_a_leak_opened_mid_hold(
         tmp_path: Path) -> None:
     from jamming_control.cli import up
