@@ -152,7 +152,12 @@ class _Topic:
 
 @dataclass
 class _ParameterFetch:
-    """The parameter service clients of one node; ``sent`` once its parameters were asked."""
+    """The parameter service clients of one node; ``sent`` once its parameters were asked.
+
+    The clients are destroyed (None) once the values arrived: from then on /parameter_events
+    keeps them current, and every entity of this node costs each executor wake-up its share
+    of rclpy's wait-set rebuild (two clients per node of the graph).
+    """
 
     lister: Any
     getter: Any
@@ -355,12 +360,10 @@ class FoxgloveBridgeNode(Node):
         topic.clients.add(client_id)
         if not topic.subscribed:
             offered = [info.qos_profile for info in self.get_publishers_info_by_topic(name)]
-            channel = topic.channel
-
-            def log(data: bytes, received_ns: int) -> None:
-                channel.log(data, log_time=received_ns)
-
-            self._forwarder.subscribe(name, topic.msg_type, subscription_qos(offered, 10), log)
+            # The channel's log is the subscription's callback: the CDR bytes go to the
+            # Foxglove server untouched, stamped with the time it gets them (the receive time).
+            self._forwarder.subscribe(name, topic.msg_type, subscription_qos(offered, 10),
+                                      topic.channel.log)
             topic.subscribed = True
 
     def client_unsubscribed(self, client_id: int, name: str) -> None:
@@ -465,9 +468,7 @@ class FoxgloveBridgeNode(Node):
         nodes = {f'{ns.rstrip("/")}/{name}' for name, ns in self.get_node_names_and_namespaces()
                  if not name.startswith('_')}
         for gone in set(self._parameter_clients) - nodes:
-            fetch = self._parameter_clients.pop(gone)
-            self.destroy_client(fetch.lister)
-            self.destroy_client(fetch.getter)
+            self._release_fetch(self._parameter_clients.pop(gone))
             with self._fx_lock:
                 self._parameter_nodes.discard(gone)
                 for name in [n for n in self._fx_parameters if n.startswith(gone + '.')]:
@@ -486,14 +487,16 @@ class FoxgloveBridgeNode(Node):
                 self._parameter_nodes.add(own)
                 self._fx_parameters.update({value.name: value for value in values})
         nodes.discard(own)
-        nodes.discard(self._forwarder.node.get_fully_qualified_name())  # no parameters
+        forwarder = self._forwarder.node
+        if forwarder is not None:
+            nodes.discard(forwarder.get_fully_qualified_name())  # no parameters
         for node in sorted(nodes - set(self._parameter_clients)):
             self._parameter_clients[node] = _ParameterFetch(
                 self.create_client(ListParameters, f'{node}/list_parameters'),
                 self.create_client(GetParameters, f'{node}/get_parameters'))
         for node, fetch in self._parameter_clients.items():
-            if not fetch.sent and fetch.lister.service_is_ready() and (
-                    fetch.getter.service_is_ready()):
+            if not fetch.sent and fetch.lister is not None and (
+                    fetch.lister.service_is_ready() and fetch.getter.service_is_ready()):
                 fetch.sent = True
                 with self._fx_lock:
                     self._parameter_nodes.add(node)
@@ -510,6 +513,7 @@ class FoxgloveBridgeNode(Node):
             with self._fx_lock:
                 for value in values:
                     self._fx_parameters.setdefault(value.name, value)
+            self.queue(lambda: self._release_fetch(fetch))  # not inside its own callback
 
         def got_names(future: Any) -> None:
             response = future.result()
@@ -520,6 +524,13 @@ class FoxgloveBridgeNode(Node):
                 lambda f: got_values(names, f))
 
         fetch.lister.call_async(ListParameters.Request()).add_done_callback(got_names)
+
+    def _release_fetch(self, fetch: _ParameterFetch) -> None:
+        """Executor thread: destroy ``fetch``'s clients (done, or its node left)."""
+        for client in (fetch.lister, fetch.getter):
+            if client is not None:
+                self.destroy_client(client)
+        fetch.lister = fetch.getter = None
 
     @staticmethod
     def _parameter(name: str, value: Any) -> Parameter:

@@ -3,88 +3,94 @@
 Why not the bridge node's executor: rclpy's SingleThreadedExecutor rebuilds its wait set in
 Python for every wake-up, over every entity of the node (the parameter and service clients the
 bridge needs, timers, services), about 200-300 us per message on this machine, and the rig's
-messages arrive one per wake-up (23 topics, ~330 messages/s): 7-10 % of a core for forwarding
-alone (measured with bench/bench_bridge.py). Here a thread waits on the subscriptions only
-(plus one guard condition to learn of changes), with the same ``_rclpy.WaitSet`` calls the
-rclpy executor makes (rclpy 7.1, pinned in requirements/), takes every queued message of each
-ready subscription (``take_message``, as the executor and the recorder do) and hands the CDR
-bytes to the Foxglove channel untouched.
+messages arrive one per wake-up (23 topics, ~340 messages/s): 7-10 % of a core for forwarding
+alone (measured with bench/bench_bridge.py). A hand-written wait-set loop over the
+subscriptions only (the version before this one) still cost ~90 us of Python per message: it
+re-adds every subscription to the wait set on each wake-up.
 
-The subscriptions live on a second node of the process (``<bridge>_forwarder``, no parameter
-services, no rosout, global remappings ignored so ``__node:=`` does not rename it onto the
-bridge). Only this thread creates, waits on and destroys them; other threads ask through
-:meth:`Forwarder.subscribe` / :meth:`Forwarder.unsubscribe` (thread-safe).
+Here the subscriptions live on a second node of the process (``<bridge>_forwarder``: no
+parameter services, no rosout, no guard condition, global remappings ignored so ``__node:=``
+does not rename it onto the bridge) spun by rclpy's ``EventsExecutor`` (C++, rclpy 7.1 pinned
+in requirements/): the middleware's new-message callback queues an event, and the executor
+takes the serialized message and calls the subscription's callback, which is the Foxglove
+channel's ``log`` itself. No Python frame of ours runs per message.
+
+Threads: only the forwarding thread creates, spins and destroys the subscriptions (in rclpy
+7.1.6 ``EventsExecutor.wake()`` called from another thread while it spins deadlocks, and
+creating an entity calls it). Other threads ask through :meth:`Forwarder.subscribe` /
+:meth:`Forwarder.unsubscribe` (thread-safe): the thread applies requests between spins of at
+most :data:`SPIN_SLICE_S`, so a new route starts forwarding within that time (latched topics
+deliver what they hold at once then).
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import threading
-import time
 import traceback
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
-from rclpy.exceptions import InvalidHandle
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.task import Future
 
-#: Messages taken from one subscription per wake-up before the others get their turn.
-DRAIN_LIMIT = 64
-WAIT_TIMEOUT_NS = 250_000_000
+#: The forwarding thread's name, also its OS name (``/proc/<pid>/task/*/comm``).
+THREAD_NAME = 'foxglove-fwd'
+#: Longest time a subscribe/unsubscribe/close request waits for the forwarding thread, s.
+SPIN_SLICE_S = 0.1
 
 
-@dataclass
-class _Route:
-    topic: str
-    msg_type: Any
-    subscription: Any
-    log: Callable[[bytes, int], None]
-    forwarded: int = 0
+def name_os_thread(name: str) -> None:
+    """Give the calling thread ``name`` (15 bytes at most) as its Linux name, if possible.
+
+    Python does not set it (3.11), and per-thread CPU from /proc then cannot tell this thread
+    from the executor's (bench/bench_bridge.py prints CPU by thread name).
+    """
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None).prctl(15, name.encode()[:15], 0, 0, 0)  # PR_SET_NAME
 
 
 class Forwarder:
     """See the module docstring. ``close`` stops the thread and destroys the node."""
 
     def __init__(self, context: Any, name: str) -> None:
-        self.node = Node(f'{name}_forwarder', context=context, use_global_arguments=False,
-                         start_parameter_services=False, enable_rosout=False)
         self._context = context
-        self._wake = self.node.create_guard_condition(lambda: None)
+        self._name = f'{name}_forwarder'
         self._lock = threading.Lock()
         self._requests: deque[tuple[str, str, Any, Any, Any]] = deque()
-        self._routes: dict[str, _Route] = {}
+        self._routes: dict[str, Any] = {}
         self._closing = threading.Event()
-        self._thread = threading.Thread(target=self._run, name='foxglove-forward', daemon=True)
+        self._ready = threading.Event()
+        self.node: Node | None = None
+        self._thread = threading.Thread(target=self._run, name=THREAD_NAME, daemon=True)
         self._thread.start()
+        self._ready.wait(10.0)
+        if self.node is None:
+            raise RuntimeError('the forwarding thread did not start')
 
     def subscribe(self, topic: str, msg_type: Any, qos: Any,
-                  log: Callable[[bytes, int], None]) -> None:
-        """Forward ``topic`` to ``log(cdr_bytes, receive_time_ns)`` (replaces a route)."""
+                  log: Callable[[bytes], Any]) -> None:
+        """Forward ``topic``: ``log(cdr_bytes)`` per message (replaces an earlier route)."""
         with self._lock:
             self._requests.append(('add', topic, msg_type, qos, log))
-        self._wake.trigger()
 
     def unsubscribe(self, topic: str) -> None:
         with self._lock:
             self._requests.append(('remove', topic, None, None, None))
-        self._wake.trigger()
 
-    def forwarded(self, topic: str) -> int:
-        route = self._routes.get(topic)
-        return route.forwarded if route is not None else 0
+    def routes(self) -> list[str]:
+        """The topics forwarded now (requests not yet applied excluded)."""
+        return sorted(self._routes)
 
     def close(self) -> None:
         self._closing.set()
-        with contextlib.suppress(Exception):
-            self._wake.trigger()
         self._thread.join(5.0)
-        self.node.destroy_node()
 
     # ---------------------------------------------------------------- the thread
-    def _apply_requests(self) -> None:
+    def _apply_requests(self, node: Node) -> None:
         while True:
             with self._lock:
                 if not self._requests:
@@ -92,51 +98,32 @@ class Forwarder:
                 action, topic, msg_type, qos, log = self._requests.popleft()
             old = self._routes.pop(topic, None)
             if old is not None:
-                self.node.destroy_subscription(old.subscription)
+                node.destroy_subscription(old)
             if action == 'add':
-                subscription = self.node.create_subscription(
-                    msg_type, topic, lambda _m: None, qos, raw=True)
-                self._routes[topic] = _Route(topic, msg_type, subscription, log)
+                self._routes[topic] = node.create_subscription(msg_type, topic, log, qos,
+                                                               raw=True)
 
     def _run(self) -> None:
-        while not self._closing.is_set() and self._context.ok():
-            try:
-                self._apply_requests()
-                self._forward(list(self._routes.values()))
-            except InvalidHandle:
-                continue  # a subscription was destroyed under us: rebuild the wait set
-            except Exception:  # the context shut down (Ctrl-C) or the node is going away
-                if self._closing.is_set() or not self._context.ok():
-                    return
-                self.node.get_logger().fatal(
-                    f'forwarding stopped: {traceback.format_exc()}')
+        name_os_thread(THREAD_NAME)
+        node = Node(self._name, context=self._context, use_global_arguments=False,
+                    start_parameter_services=False, enable_rosout=False)
+        executor = EventsExecutor(context=self._context)
+        executor.add_node(node)
+        self.node = node
+        self._ready.set()
+        try:
+            while not self._closing.is_set() and self._context.ok():
+                self._apply_requests(node)
+                # rclpy 7.1.6's EventsExecutor.spin() takes no timeout: a future that never
+                # completes (a new one each slice, so no done-callbacks pile up on it).
+                executor.spin_until_future_complete(Future(), timeout_sec=SPIN_SLICE_S)
+        except Exception:  # the context shut down (Ctrl-C) or the node is going away
+            if not (self._closing.is_set() or not self._context.ok()):
+                node.get_logger().fatal(f'forwarding stopped: {traceback.format_exc()}')
                 raise
-
-    def _forward(self, routes: list[_Route]) -> None:
-        """Wait and forward until a request changes the routes (one wait set for all waits)."""
-        with contextlib.ExitStack() as stack:
-            handles = []
-            for route in routes:
-                stack.enter_context(route.subscription.handle)
-                handles.append(route.subscription.handle)
-            stack.enter_context(self._wake.handle)
-            stack.enter_context(self._context.handle)
-            by_pointer = {handle.pointer: (route, handle)
-                          for route, handle in zip(routes, handles, strict=True)}
-            wait_set = _rclpy.WaitSet(len(handles), 1, 0, 0, 0, 0, self._context.handle)
-            while not self._closing.is_set():
-                wait_set.clear_entities()
-                for handle in handles:
-                    wait_set.add_subscription(handle)
-                wait_set.add_guard_condition(self._wake.handle)
-                wait_set.wait(WAIT_TIMEOUT_NS)
-                for pointer in wait_set.get_ready_entities('subscription'):
-                    route, handle = by_pointer[pointer]
-                    for _ in range(DRAIN_LIMIT):
-                        taken = handle.take_message(route.msg_type, True)
-                        if taken is None:
-                            break
-                        route.log(taken[0], time.time_ns())
-                        route.forwarded += 1
-                if self._requests or wait_set.get_ready_entities('guard_condition'):
-                    return  # the routes change (or we close): rebuild
+        finally:
+            for subscription in self._routes.values():
+                node.destroy_subscription(subscription)
+            self._routes.clear()
+            executor.shutdown(timeout_sec=1.0)
+            node.destroy_node()
