@@ -270,7 +270,14 @@
       button.addEventListener('click', () => { state.span = Number(button.dataset.span); });
     }
     connect();
-    setInterval(render, RENDER_PERIOD_MS);
+    // A tick every RENDER_PERIOD_MS asks for one draw in the next animation frame: drawn in
+    // step with the compositor, never two queued, and none while the page is hidden.
+    let pending = false;
+    setInterval(() => {
+      if (pending) return;
+      pending = true;
+      requestAnimationFrame(() => { pending = false; render(); });
+    }, RENDER_PERIOD_MS);
   }
 
   // For tests and the benchmark: fill the plots with `seconds` of 10 Hz history.
