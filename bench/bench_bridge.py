@@ -25,35 +25,48 @@ Run inside the workspace environment: ``source scripts/env.sh && python bench/be
 from __future__ import annotations
 
 import argparse
+import asyncio
+import contextlib
+import json
 import os
 import shutil
 import socket
 import statistics
 import struct
+import subprocess
 import sys
 import tempfile
 import threading
 import time
+from collections import deque
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'tests'))
 
 import harness  # noqa: E402  (tests/harness.py: domain lease, processes as `ros2 run`)
 
-LEASE = harness.lease_domain(200, 230)
-os.environ['ROS_DOMAIN_ID'] = str(LEASE.domain_id)
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.pop('ROS_LOCALHOST_ONLY', None)
+# The two measuring clients run as child processes of this script (``--child direct|ws``), in
+# the parent's ROS domain: in one process their threads (and this one's, system_stack's ROS
+# subscriptions) would hold the GIL against each other and delay what they time.
+CHILD = '--child' in sys.argv
+if not CHILD:
+    LEASE = harness.lease_domain(200, 230)
+    os.environ['ROS_DOMAIN_ID'] = str(LEASE.domain_id)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.pop('ROS_LOCALHOST_ONLY', None)
 
 import rclpy  # noqa: E402
-from foxglove_client import FoxgloveClient, Frame  # noqa: E402
+from foxglove_client import SUBPROTOCOL, FoxgloveClient  # noqa: E402
 from jamming_control.nodes.recorder_node import message_class, subscription_qos  # noqa: E402
 from playwright.sync_api import sync_playwright  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from system_stack import system_stack  # noqa: E402
+from websockets.asyncio.client import connect as ws_connect  # noqa: E402
 
 CPU_TARGET = 0.05
 LATENCY_TARGET_S = 0.005
@@ -114,6 +127,19 @@ def browser_cpu_seconds() -> float:
     return total
 
 
+def start_profile(out: Path | None, pid: int, seconds: float) -> subprocess.Popen[bytes] | None:
+    """py-spy recording ``pid`` for ``seconds`` into ``out`` (collapsed stacks), if asked."""
+    if out is None:
+        return None
+    spy = os.environ.get('PY_SPY') or shutil.which('py-spy')
+    if spy is None:
+        raise SystemExit('bench: --profile needs py-spy (set PY_SPY to its path)')
+    return subprocess.Popen([spy, 'record', '--pid', str(pid), '--duration',
+                             str(int(seconds)), '--rate', '200', '--threads', '--format', 'raw',
+                             '--output', str(out), '--nonblocking'],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
 def starts_with_header(schema: str) -> bool:
     for line in schema.splitlines():
         text = line.split('#', 1)[0].strip()
@@ -165,6 +191,119 @@ class Direct:
         self.context.try_shutdown()
 
 
+def child(kind: str, config_json: str) -> int:
+    """``--child direct|ws CONFIG``: subscribe, say ``ready``; record between start and stop.
+
+    Lines on stdin drive it (``start``, ``stop``); after ``stop`` it prints one JSON line of
+    results. ``direct``: CONFIG is {topic: type} of the stamped topics, the result the
+    latencies (s) of a plain rclpy subscriber. ``ws``: CONFIG is {"url", "channels": {id:
+    topic}, "timed": [topic]}, it subscribes to every channel, the result the frame count and,
+    for the stamped topics, the latencies (s) to the frame, to the bridge's log time, and from
+    it to the frame.
+    """
+    config = json.loads(config_json)
+    commands: deque[str] = deque()
+
+    def read_commands() -> None:
+        for line in sys.stdin:
+            commands.append(line.strip())
+        commands.append('stop')
+
+    if kind == 'direct':
+        direct = Direct(config)
+        try:
+            print('ready', flush=True)
+            threading.Thread(target=read_commands, daemon=True).start()
+            while 'start' not in commands:
+                time.sleep(0.01)
+            direct.recording = True
+            while 'stop' not in commands:
+                time.sleep(0.01)
+            direct.recording = False
+            print(json.dumps({'latency': direct.latencies}), flush=True)
+            return 0
+        finally:
+            direct.close()
+    return asyncio.run(ws_child(config, commands, read_commands))
+
+
+async def ws_child(config: dict[str, Any], commands: deque[str],
+                   read_commands: Callable[[], None]) -> int:
+    """The ``ws`` child: one asyncio task reads frames, stamping each as the loop gets it.
+
+    asyncio, not the thread-based client of the tests: there a frame is parsed in the
+    connection's thread and handed to the caller's, two wake-ups per frame that a loaded
+    machine delays, and that delay is the instrument's, not the bridge's.
+    """
+    timed = set(config['timed'])
+    topic_of = {n: topic for n, topic in enumerate(config['channels'].values(), 1)}
+    frames: list[tuple[int, int, bytes, int]] = []
+    recording = False
+    async with ws_connect(config['url'], subprotocols=[SUBPROTOCOL], max_size=None) as ws:
+        await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+            {'id': n, 'channelId': int(cid)}
+            for n, cid in enumerate(config['channels'], 1)]}))
+
+        async def read() -> None:
+            async for message in ws:
+                arrived = time.time_ns()
+                if recording and isinstance(message, bytes) and message[0] == 0x01:
+                    subscription, stamp = struct.unpack_from('<IQ', message, 1)
+                    frames.append((subscription, stamp, message[13:33], arrived))
+
+        reader = asyncio.create_task(read())
+        await asyncio.sleep(3.0)  # subscriptions made, latched messages through
+        print('ready', flush=True)
+        threading.Thread(target=read_commands, daemon=True).start()
+        while 'start' not in commands:
+            await asyncio.sleep(0.02)
+        recording = True
+        while 'stop' not in commands:
+            await asyncio.sleep(0.02)
+        recording = False
+        reader.cancel()
+    stamped = [f for f in frames if topic_of.get(f[0]) in timed]
+    print(json.dumps({
+        'frames': len(frames),
+        'latency': [(arrived - stamp_ns(head)) / 1e9 for _s, _t, head, arrived in stamped],
+        # The frame's own timestamp is the bridge's log time: the split.
+        'to_bridge': [(t - stamp_ns(head)) / 1e9 for _s, t, head, _a in stamped],
+        'to_client': [(arrived - t) / 1e9 for _s, t, _h, arrived in stamped]}), flush=True)
+    return 0
+
+
+class ChildProcess:
+    """A :func:`child` of this script: started, then ``start``, ``stop`` (its results)."""
+
+    def __init__(self, kind: str, config: object) -> None:
+        self.process = subprocess.Popen(
+            [sys.executable, __file__, '--child', kind, json.dumps(config)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        assert self.process.stdout is not None and self.process.stdin is not None
+        self._in, self._out = self.process.stdin, self.process.stdout
+        if self._out.readline().strip() != 'ready':
+            raise SystemExit(f'bench: the {kind} client did not start')
+        self.results: dict[str, Any] = {}
+
+    def send(self, command: str) -> None:
+        self._in.write(command + '\n')
+        self._in.flush()
+
+    def stop(self) -> dict[str, Any]:
+        self.send('stop')
+        self.results = json.loads(self._out.readline())
+        return self.results
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self._in.close()
+        try:
+            self.process.wait(10.0)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+
+
 def measure_page(bridge_port: int, base: Path) -> dict[str, float] | None:
     if not (os.access(CHROMIUM, os.X_OK) and shutil.which('chromium')):
         print('page: skipped: Debian chromium is not installed (apt-get install chromium)')
@@ -211,6 +350,10 @@ def measure_page(bridge_port: int, base: Path) -> dict[str, float] | None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n', 1)[0])
     parser.add_argument('--seconds', type=float, default=20.0, help='length of each CPU window')
+    parser.add_argument('--profile', type=Path, default=None,
+                        help='also record the bridge with py-spy (PY_SPY or py-spy on PATH) '
+                        'over the forwarding window into this collapsed-stack file (the CPU '
+                        'figure of such a run includes the sampling)')
     args = parser.parse_args()
     base = Path(tempfile.mkdtemp(prefix='bench_bridge_'))
     failures = []
@@ -220,10 +363,7 @@ def main() -> int:
             bridge = harness.start_executable(
                 'jamming_control', 'foxglove_bridge',
                 ['--ros-args', '-p', f'port:={port}'], base / 'logs', name='foxglove_bridge')
-            direct = None
-            frames: list[Frame] = []
-            subscriptions: dict[int, dict[str, str]] = {}
-            timed: dict[str, str] = {}
+            clients: list[ChildProcess] = []
             try:
                 if not harness.wait_until(lambda: 'listening on' in bridge.log(), 30.0):
                     raise SystemExit(f'bench: the bridge did not start:\n{bridge.tail()}')
@@ -244,25 +384,26 @@ def main() -> int:
                     client.pump(args.seconds)
                     idle = (cpu_seconds(bridge.pid) - cpu0) / (time.monotonic() - t0)
 
-                    direct = Direct(timed)
-                    subscriptions = {client.subscribe(cid): c for cid, c in channels.items()}
-                    client.pump(3.0)  # subscriptions made, latched messages through
-                    client.frames.clear()
-                    direct.recording = True
-                    cpu0, t0 = cpu_seconds(bridge.pid), time.monotonic()
-                    threads0 = thread_cpu_seconds(bridge.pid)
-                    client.pump(args.seconds)
-                    busy_s = time.monotonic() - t0
-                    busy = (cpu_seconds(bridge.pid) - cpu0) / busy_s
-                    threads1 = thread_cpu_seconds(bridge.pid)
-                    direct.recording = False
-                    frames = list(client.frames)
+                clients.append(ChildProcess('direct', timed))
+                clients.append(ChildProcess('ws', {
+                    'url': f'ws://127.0.0.1:{port}', 'timed': sorted(timed),
+                    'channels': {str(cid): c['topic'] for cid, c in channels.items()}}))
+                for measuring in clients:
+                    measuring.send('start')
+                cpu0, t0 = cpu_seconds(bridge.pid), time.monotonic()
+                threads0 = thread_cpu_seconds(bridge.pid)
+                spy = start_profile(args.profile, bridge.pid, args.seconds)
+                time.sleep(args.seconds)
+                if spy is not None:
+                    spy.wait(30.0)
+                busy_s = time.monotonic() - t0
+                busy = (cpu_seconds(bridge.pid) - cpu0) / busy_s
+                threads1 = thread_cpu_seconds(bridge.pid)
+                direct, ws = (measuring.stop() for measuring in clients)
             finally:
-                if direct is not None:
-                    direct.close()
+                for measuring in clients:
+                    measuring.close()
                 try:
-                    ws_latency = [(f.arrived_ns - stamp_ns(f.payload)) / 1e9 for f in frames
-                                  if subscriptions[f.subscription]['topic'] in timed]
                     page = measure_page(port, base)
                 finally:
                     bridge.stop()
@@ -270,8 +411,11 @@ def main() -> int:
         shutil.rmtree(base, ignore_errors=True)
         LEASE.release()
 
-    rate = len(frames) / busy_s
-    print(f'forwarded: {len(frames)} messages in {busy_s:.1f} s ({rate:.0f} msg/s) on '
+    frames = int(ws['frames'])
+    ws_latency, to_bridge, to_client = ws['latency'], ws['to_bridge'], ws['to_client']
+    direct_latency = direct['latency']
+    rate = frames / busy_s
+    print(f'forwarded: {frames} messages in {busy_s:.1f} s ({rate:.0f} msg/s) on '
           f'{len(channels)} channels')
     print(f'bridge CPU: idle (no client) {idle * 100:.2f} % of one core; forwarding everything '
           f'{busy * 100:.2f} % (target <= {CPU_TARGET * 100:.0f} %)')
@@ -283,13 +427,17 @@ def main() -> int:
           f'{os.cpu_count()} cores')
     if busy > CPU_TARGET:
         failures.append('CPU')
-    direct_median = statistics.median(direct.latencies) if direct and direct.latencies else 0.0
+    direct_median = statistics.median(direct_latency) if direct_latency else 0.0
     ws_median = statistics.median(ws_latency) if ws_latency else float('inf')
     added = ws_median - direct_median
     print(f'latency publish -> arrival, median over the header-stamped topics: direct rclpy '
-          f'{direct_median * 1000:.2f} ms ({direct.count if direct else 0} msgs), WebSocket '
+          f'{direct_median * 1000:.2f} ms ({len(direct_latency)} msgs), WebSocket '
           f'frame {ws_median * 1000:.2f} ms ({len(ws_latency)} msgs): the bridge adds '
           f'{added * 1000:.2f} ms (target <= {LATENCY_TARGET_S * 1000:.0f} ms)')
+    if to_bridge:
+        print(f'  WebSocket path, medians: publish -> the bridge logs it '
+              f'{statistics.median(to_bridge) * 1000:.2f} ms, -> frame at the client '
+              f'{statistics.median(to_client) * 1000:.2f} ms')
     if added > LATENCY_TARGET_S:
         failures.append('latency')
     if page is not None:
@@ -306,4 +454,7 @@ def main() -> int:
 
 
 if __name__ == '__main__':
+    if CHILD:
+        at = sys.argv.index('--child')
+        raise SystemExit(child(sys.argv[at + 1], sys.argv[at + 2]))
     raise SystemExit(main())
