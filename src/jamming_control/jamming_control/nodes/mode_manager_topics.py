@@ -18,8 +18,9 @@ latched per driver: a driver lost later shows as its link.
 
 Taking: the data topics (states, cable states, ground truth: about 180 messages a second) are
 subscribed on a second node that no executor spins (``<node>_taker``), and
-:meth:`DriverTopics.observe` takes what they queued, oldest first, at the start of every
-control tick; a slot's time is the middleware's receive time of its message (on the steady
+:meth:`DriverTopics.observe` takes what they queued at the start of every control tick,
+serialized, and deserializes only what counts (the newest per topic, per finger for the cable
+states); a slot's time is the middleware's receive time of its message (on the steady
 clock), not the time it was taken. Every message through an executor costs a wake-up and a
 wait-set rebuild in Python, while the loop only ever reads the newest: taken in one pass per
 tick they cost a fraction (``docs/performance.md``). The connection reports stay executor
@@ -39,6 +40,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from jamming_sim.rig_description import RigDescription
+from rclpy.serialization import deserialize_message
 
 from jamming_control.modes.observation import (
     FingerObservation,
@@ -102,14 +104,17 @@ class DriverTopics:
         self.regulator_state: dict[str, Latest] = {r: Latest() for r in rig.regulators}
         self.valve_state = Latest()
         self.cable_state: dict[str, Latest] = {f: Latest() for f in rig.fingers}
-        # (subscription, its message type, what to do with (message, steady receive time))
-        self._taken: list[tuple[Any, Any, Callable[[Any, float], None]]] = []
+        # (subscription, its message type, what to do with (message, steady receive time),
+        #  the fingers whose newest message is kept, or None: only the newest message counts)
+        self._taken: list[tuple[Any, Any, Callable[[Any, float], None], frozenset[str] | None]]
+        self._taken = []
         taker = node if taker is None else taker
         for regulator in rig.regulators:
             self._take(taker, LineState, f'{regulator}/state', 10,
                        self._store_at(self.regulator_state[regulator]))
         self._take(taker, ValveBankState, f'{valves}/state', 10, self._store_at(self.valve_state))
-        self._take(taker, CableState, f'{turnbuckles}/cable_states', 20, self._on_cable)
+        self._take(taker, CableState, f'{turnbuckles}/cable_states', 20, self._on_cable,
+                   per_finger=frozenset(rig.fingers))
         self._take(taker, SimGroundTruth, 'sim/ground_truth', 10, self._on_truth)
         self.connections: dict[str, Latest] = {
             name: Latest() for name in (*rig.regulators, valves, turnbuckles)}
@@ -118,21 +123,41 @@ class DriverTopics:
                                      self._store(slot, wake=True), LATCHED_QOS)
 
     def _take(self, taker: Any, msg_type: Any, topic: str, depth: int,
-              apply: Callable[[Any, float], None]) -> None:
+              apply: Callable[[Any, float], None],
+              per_finger: frozenset[str] | None = None) -> None:
         subscription = taker.create_subscription(msg_type, topic, lambda _msg: None, depth)
-        self._taken.append((subscription, msg_type, apply))
+        self._taken.append((subscription, msg_type, apply, per_finger))
 
     def take(self) -> None:
-        """Take every queued data message, oldest first (the control loop's thread only)."""
+        """Take every queued data message; apply the newest (per finger for cable states).
+
+        Messages are taken serialized and only the ones that count are deserialized: the newest
+        of each topic, and of the cable states the newest of each finger (newest first until
+        every finger has one). They are applied oldest first. Control loop's thread only.
+        """
         offset = time.monotonic() - time.time_ns() * 1e-9  # UNIX -> steady clock, s
-        for subscription, msg_type, apply in self._taken:
+        for subscription, msg_type, apply, per_finger in self._taken:
             handle = subscription.handle
+            queued: list[tuple[bytes, Any]] = []
             while True:
                 with handle:
-                    taken = handle.take_message(msg_type, False)
+                    taken = handle.take_message(msg_type, True)
                 if taken is None:
                     break
-                msg, info = taken
+                queued.append(taken)
+            chosen: list[tuple[Any, Any]] = []
+            seen: set[str] = set()
+            for data, info in reversed(queued):
+                msg = deserialize_message(data, msg_type)
+                if per_finger is None:
+                    chosen.append((msg, info))
+                    break
+                if msg.finger not in seen:
+                    seen.add(msg.finger)
+                    chosen.append((msg, info))
+                if seen >= per_finger:
+                    break
+            for msg, info in reversed(chosen):
                 received = info.get('received_timestamp') if isinstance(info, dict) else None
                 at = received * 1e-9 + offset if received else time.monotonic()
                 apply(msg, at)
