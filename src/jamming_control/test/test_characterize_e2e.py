@@ -1,12 +1,13 @@
 """``jamming characterize --sim`` end to end: sim_rig, drivers, mode manager, the CLI's ROS port.
 
 One run of the real command on a rig description whose hidden ``sim:`` values differ from
-nominal (one line, to keep it short); the calibration it writes is then checked against the
-sim's truth, read only after the run: chamber time constants V / (G_in + G_leak) and
-V / (G_ex + G_leak) and the leak's V / G_leak, from the description's ``sim:`` section. The
-finger sweeps through ROS are not in this test: on this shared 2-core machine under load the
-SLCAN link loses the drives' heartbeats mid-sweep and the run stops safe (the pure tests cover
-the finger fits). Needs the built workspace; about two minutes.
+nominal (one line and one finger, to keep it short); the calibration it writes is then checked
+against the sim's truth, read only after the run: chamber time constants V / (G_in + G_leak) and
+V / (G_ex + G_leak) and the leak's V / G_leak, the finger's cable slack, cable stiffness and mu,
+from the description's ``sim:`` section. The finger sweeps go through the turnbuckle node's
+``move_cable`` action and the drives' ``cable_states`` over the SLCAN link (one run on the shared
+machine: slack 1.23 mm of 1.2, 4271 N/m of 4200, mu 0.539 of 0.55). Needs the built workspace;
+about two and a half minutes.
 """
 
 from __future__ import annotations
@@ -45,10 +46,10 @@ def test_jamming_characterize_sim_writes_a_calibration_that_matches_the_hidden_t
     config = _config(tmp_path)
     out = tmp_path / 'out'
     cmd = [sys.executable, '-m', 'jamming_control.cli.main', 'characterize', '--sim',
-           '--config', str(config), '--lines', 'finger_left', '--fingers',
+           '--config', str(config), '--lines', 'finger_left', '--fingers', 'left',
            '--out', str(out), '--run-dir', str(tmp_path / 'run'),
            '--log-dir', str(tmp_path / 'logs')]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=280, check=False,
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=290, check=False,
                           env=dict(os.environ), cwd=ROOT)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     assert 'lines: pump-down / fill step 1/3' in done.stdout  # progress printed
@@ -60,9 +61,13 @@ def test_jamming_characterize_sim_writes_a_calibration_that_matches_the_hidden_t
     assert line['exhaust_time_constant_s'] == pytest.approx(VOLUME / (G_EX + G_LEAK), rel=0.05)
     assert line['leak_resolved']
     assert line['leak_time_constant_s'] == pytest.approx(VOLUME / G_LEAK, rel=0.10)
-    assert cal['fingers'] == {}
+    finger = cal['fingers']['left']
+    assert finger['cable_slack_m'] == pytest.approx(SLACK, abs=0.1e-3)
+    assert finger['cable_stiffness_n_m'] == pytest.approx(K_CABLE, rel=0.05)
+    assert finger['friction_coefficient'] == pytest.approx(MU, rel=0.10)
+    assert (out / 'finger_left.png').is_file()
     check = subprocess.run([sys.executable, '-m', 'jamming_control.cli.main', 'config', 'check',
                             str(config), '--calibration', str(out / 'calibration.yaml')],
                            capture_output=True, text=True, timeout=60, check=False, cwd=ROOT)
     assert check.returncode == 0, check.stdout + check.stderr
-    assert 'is valid for it: 1 lines, 0 fingers' in check.stdout
+    assert 'is valid for it: 1 lines, 1 fingers' in check.stdout
