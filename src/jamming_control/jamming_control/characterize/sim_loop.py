@@ -104,10 +104,10 @@ class SimLoop:
                 lines[name] = LineObservation(
                     self.rig.regulator_reading(spec.regulator) if fed else 0.0, valve, valid=fed)
         fingers = {}
-        for name, spec in desc.fingers.items():
+        for name, finger in desc.fingers.items():
             tension = self.rig.finger_by_name[name].tension_n
             fingers[name] = FingerObservation(self.travel[name], tension,
-                                              tension / spec.torque_to_tension_n_per_nm,
+                                              tension / finger.torque_to_tension_n_per_nm,
                                               received_t_s=self.t_s)
         return Observation(self.t_s, lines, fingers, discovered=('sim',))
 
