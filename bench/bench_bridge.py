@@ -4,13 +4,18 @@ One run, one simulated stack (``jamming up --sim`` through tests/system_stack.py
 driver, the mode manager), one ``foxglove_bridge`` process:
 
 1. CPU: user + system time of the bridge process (``/proc/<pid>/stat``, all threads) over a
-   window with no client, then over a window of the same length with a client (this process,
-   tests/foxglove_client.py, written from the protocol spec) subscribed to every advertised
-   channel. Target: the subscribed window costs <= 5 % of one core.
+   window with a client connected but subscribed to nothing ("idle"), then over a window of the
+   same length with a client subscribed to every advertised channel. Target: the subscribed
+   window costs <= 5 % of one core. Printed by thread name too (the forwarding thread names
+   itself ``foxglove-fwd``; ``foxglove_bridge`` is the node's executor; ``dds.*`` the
+   middleware; ``tokio-rt-worker`` the WebSocket server).
 2. Latency: for every message whose type starts with ``std_msgs/Header`` (read from the schema
    the bridge advertises), arrival time minus the header stamp (the publisher's wall clock at
-   publish), at the WebSocket client and at a direct rclpy subscriber in this process on the
-   same topics at the same time. Target: median(WebSocket) - median(direct) <= 5 ms.
+   publish), at a WebSocket client (asyncio, speaking the protocol from the spec) and at a
+   direct rclpy subscriber (SingleThreadedExecutor, raw) on the same topics over the same
+   window, each in a child process of its own (``--child ws|direct``). Target:
+   median(WebSocket) - median(direct) <= 5 ms. Also printed: the WebSocket path split at the
+   frame's timestamp (the bridge's log time).
 3. Page: chromium (Debian's, if installed) opens ``jamming view --no-bridge`` on the same
    bridge, loads 10 minutes of 10 Hz history into every plot (``jammingView.injectHistory``),
    shows the 10-minute window, and counts redraws over 5 s with the live stack streaming.
@@ -19,7 +24,9 @@ driver, the mode manager), one ``foxglove_bridge`` process:
    scheduler's). Skipped, saying so, without chromium.
 
 Run inside the workspace environment: ``source scripts/env.sh && python bench/bench_bridge.py``
-(``--seconds S`` per CPU window, default 20). Localhost discovery and a leased ROS_DOMAIN_ID.
+(``--seconds S`` per CPU window, default 20; ``--profile OUT`` records the bridge with py-spy
+over the forwarding window). Localhost discovery and a leased ROS_DOMAIN_ID. Figures, before
+and after, with the machine's load: docs/live_view.md.
 """
 
 from __future__ import annotations
@@ -160,7 +167,9 @@ class Direct:
     def __init__(self, topics: dict[str, str]) -> None:
         self.context = Context()
         rclpy.init(context=self.context)
-        self.node = Node('bench_bridge_direct', context=self.context)
+        # No parameter services: the bridge would ask this node for its parameters too.
+        self.node = Node('bench_bridge_direct', context=self.context,
+                         start_parameter_services=False)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.latencies: list[float] = []
