@@ -354,6 +354,44 @@ def test_parameters_are_readable_and_a_write_that_is_not_allowed_is_refused_and_
     assert side.node.get_parameter('gain').value == 2.5
 
 
+def test_a_nodes_parameters_follow_its_parameter_events_once_read_without_the_bridge_keeping_its_clients(  # noqa: E501
+        ros_run: Any, side: Side) -> None:
+    from rclpy.parameter import Parameter as RosParameter
+    from std_srvs.srv import Trigger
+
+    side.node.declare_parameter('gain', 2.5)
+    # An exposed service: the bridge keeps its client, which shows the graph query sees them.
+    side.node.create_service(Trigger, '/reset', lambda _r, answer: answer)
+    node = side.node.get_name()
+    name = f'/{node}.gain'
+    _, url = start_bridge(ros_run)
+    with FoxgloveClient(url) as client:
+        deadline = time.monotonic() + 20.0
+        while name not in {p['name'] for p in client.get_parameters([name])['parameters']}:
+            assert time.monotonic() < deadline, f'{name} never readable through the bridge'
+            time.sleep(0.3)
+        # Values in: the bridge drops its list/get clients of this node (each one costs its
+        # executor a wait-set entry on every wake-up) ...
+        deadline = time.monotonic() + 10.0
+        while True:
+            clients = {n for n, _t in side.node.get_client_names_and_types_by_node(
+                BRIDGE_NODE, '/')}
+            if '/reset' in clients and not (
+                    {f'/{node}/list_parameters', f'/{node}/get_parameters'} & clients):
+                break
+            assert time.monotonic() < deadline, f'the bridge still has {sorted(clients)}'
+            time.sleep(0.2)
+        # ... and a change made afterwards still reaches the client, from /parameter_events.
+        side.node.set_parameters([RosParameter('gain', value=9.25)])
+        deadline = time.monotonic() + 10.0
+        while True:
+            shown = client.get_parameters([name])['parameters']
+            if shown and shown[0]['value'] == 9.25:
+                break
+            assert time.monotonic() < deadline, f'the bridge still shows {shown}'
+            time.sleep(0.2)
+
+
 def test_a_parameter_write_on_the_allow_list_sets_the_node_parameter(
         ros_run: Any, side: Side) -> None:
     side.node.declare_parameter('gain', 2.5)
