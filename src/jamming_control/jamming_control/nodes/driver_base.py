@@ -470,12 +470,15 @@ def watchdog_notice(timeout_s: float, heartbeat_topic: str, node: str) -> str:
 
 
 def run_node(factory: Callable[[], DriverNode | Any], args: list[str] | None = None,
-             multithreaded: bool = False, threads: int | None = None) -> int:
+             multithreaded: bool = False, threads: int | None = None,
+             spin_timeout_s: float = 0.1) -> int:
     """Jazzy main(): init, spin, and on exit put a driver into its safe state; return exit code.
 
     ``multithreaded`` spins a MultiThreadedExecutor (nodes with long-running action callbacks in a
     reentrant group) with ``threads`` threads (default: one per CPU); the default
-    single-threaded executor serialises every callback.
+    single-threaded executor serialises every callback. ``spin_timeout_s`` is how long one spin
+    waits for work before the loop checks for a stop (a signal wakes it at once anyway; each
+    timeout costs a wait-set rebuild, so a node with little traffic may pass a longer one).
     A parameter ROS refuses at start-up (out of range, wrong type) ends the process with one log
     line naming the parameter and exit code 2.
 
@@ -498,7 +501,7 @@ def run_node(factory: Callable[[], DriverNode | Any], args: list[str] | None = N
             node = factory()
             executor.add_node(node)
             while not stop.requested and node.context.ok():
-                executor.spin_once(timeout_sec=0.1)
+                executor.spin_once(timeout_sec=spin_timeout_s)
             if isinstance(node, DriverNode) and node.context.ok():
                 node.wait_for_supervisor_exit(
                     lambda seconds: executor.spin_once(timeout_sec=seconds), stop,
