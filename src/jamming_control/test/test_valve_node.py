@@ -97,6 +97,9 @@ def test_a_board_that_switched_on_its_own_is_read_back_not_assumed(
 
     device, _ = board
     states = ros_probe.collect(ValveBankState, f'/{NODE}/state')
+    # Once the node publishes, its start-up writes are done: a relay forced before then could be
+    # overwritten by them (seen once in a full run on a loaded machine).
+    assert ros_probe.wait_until(lambda: bool(states), 10.0)
     device.force_relays(0b0100)  # actuator inlet on, as if someone drove the board by hand
 
     def shows_pressurize() -> bool:
