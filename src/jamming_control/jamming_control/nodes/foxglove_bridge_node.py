@@ -696,7 +696,7 @@ class FoxgloveBridgeNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run jamming_control foxglove_bridge``."""
-    return run_node(FoxgloveBridgeNode, args)
+    return run_node(FoxgloveBridgeNode, args, spin_timeout_s=1.0)  # nothing of its own polls
 
 
 if __name__ == '__main__':
