@@ -174,6 +174,25 @@ def test_the_rig_part_is_sim_and_drivers_and_the_supervisor_part_the_rest() -> N
         'vacuum_regulator', 'pressure_regulator', 'valves', 'turnbuckles', 'mode_manager']
 
 
+def test_the_rig_part_alone_publishes_the_sims_truth_at_the_rate_a_1_mbit_link_carries(
+) -> None:
+    from jamming_control.bringup.launch_plan import for_part
+    from jamming_control.bringup.params import node_parameters
+    from jamming_control.errors import ConfigError
+
+    params = node_parameters(rig(), 'rig_sim.yaml')
+    split = for_part(params, 'rig')
+    assert split['sim_rig']['ros__parameters']['publish_rate_hz'] == 2.0
+    # The whole stack on one host keeps the sim's own default (20 Hz), and nothing else moves.
+    assert 'publish_rate_hz' not in for_part(params, 'all')['sim_rig']['ros__parameters']
+    assert 'publish_rate_hz' not in params['sim_rig']['ros__parameters']  # a copy
+    for node in params:
+        if node != 'sim_rig':
+            assert split[node] == params[node], node
+    with pytest.raises(ConfigError, match="part must be one of all, rig, supervisor, got 'both'"):
+        for_part(params, 'both')
+
+
 def test_sim_with_a_description_without_a_sim_section_is_refused() -> None:
     from jamming_control.bringup.launch_plan import Arguments, plan_processes
     from jamming_control.errors import ConfigError

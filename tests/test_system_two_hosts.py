@@ -243,10 +243,12 @@ def test_a_partition_during_a_shape_lock_hold_goes_safe_on_the_rig_and_recovers_
     assert back['mode'] == 'SOFT'
 
 
-@pytest.mark.xfail(reason='unthrottled, the rig side sends about 1 Mbit/s (7.5 MB in the 60 s of '
-                          'the shape-lock demo test, sim/ground_truth and sim/fingers at 20 Hz '
-                          'included); at 1 Mbit/s the operator saw no fresh sim/ground_truth '
-                          'within 20 s', strict=True)
+@pytest.mark.xfail(reason='the rig part now sends the sim truth at 2 Hz (bringup.launch_plan.'
+                          'for_part: about 0.46 Mbit/s in all, 1.76 at 20 Hz), yet an operator '
+                          'joining over the 1 Mbit/s tbf (4 kB bucket) still saw no '
+                          'vacuum_regulator/state within 20 s (2026-12-22): the discovery burst '
+                          'of a new participant, not the data rate, is what the link drops now',
+                   strict=True)
 def test_the_demo_passes_over_a_1_mbit_link_and_the_heartbeat_never_misses_its_watchdog(
         split: Split) -> None:
     for host in (split.rig, split.supervisor):

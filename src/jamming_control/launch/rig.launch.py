@@ -88,7 +88,8 @@ def _bring_up(context, *args, **kwargs):
     description = load_rig_description(config)
     params_file = str(launch_plan.parameter_file(launch_config.log_dir))
     node_params = launch_plan.with_calibration_parameter(
-        node_parameters(description, config), description, args.calibration)
+        launch_plan.for_part(node_parameters(description, config), args.part), description,
+        args.calibration)
     launch_plan.write_parameter_file(launch_plan.launch_parameters(
         node_params, args, config, params_file), params_file)
 

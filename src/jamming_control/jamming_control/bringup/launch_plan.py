@@ -197,6 +197,30 @@ def launch_parameters(node_params: Mapping[str, Any], args: Arguments,
     return out
 
 
+#: The simulator's ground truth and finger shapes per second when the rig part runs alone
+#: (``part: rig``: the supervisor is on another computer). At its one-host 20 Hz the two
+#: ``/sim/*`` topics are about 180 kB/s, 82 % of the rig's traffic, more than a 1 Mbit/s link
+#: carries; at 2 Hz they are about 18 kB/s and the whole rig about 0.46 Mbit/s. The stack
+#: never reads them (its model view is its own); the demo's paper checks take one per step.
+SPLIT_SIM_PUBLISH_RATE_HZ = 2.0
+
+
+def for_part(node_params: Mapping[str, Any], part: str) -> dict[str, Any]:
+    """``node_params`` as the ``part`` being brought up needs them (a copy).
+
+    ``rig`` (the supervisor runs elsewhere, over a network): the simulator publishes its
+    ground truth at :data:`SPLIT_SIM_PUBLISH_RATE_HZ`. ``all`` and ``supervisor``: unchanged.
+    :raises ConfigError: an unknown ``part``.
+    """
+    if part not in PARTS:
+        raise ConfigError(f"part must be one of {', '.join(PARTS)}, got '{part}'")
+    out = {node: {'ros__parameters': dict(section['ros__parameters'])}
+           for node, section in node_params.items()}
+    if part == 'rig' and SIM_NODE in out:
+        out[SIM_NODE]['ros__parameters']['publish_rate_hz'] = SPLIT_SIM_PUBLISH_RATE_HZ
+    return out
+
+
 def with_calibration_parameter(node_params: Mapping[str, Any], description: RigDescription,
                                calibration: str) -> dict[str, Any]:
     """``node_params`` with the mode manager's ``calibration`` parameter (absolute path).

@@ -68,8 +68,9 @@ def prepare(args: argparse.Namespace, work: Path) -> tuple[RigDescription, str, 
     if args.sim and description.sim is None:
         raise ConfigError(f'{config}: --sim needs a rig description with a sim section')
     parameters = launch_plan.with_calibration_parameter(
-        node_parameters(description, rig_path), description,
-        getattr(args, 'calibration', None) or '')
+        launch_plan.for_part(node_parameters(description, rig_path),
+                             getattr(args, 'part', 'all') or 'all'),
+        description, getattr(args, 'calibration', None) or '')
     params_path = work / 'params.yaml'
     with open(params_path, 'w') as stream:
         yaml.safe_dump(parameters, stream, sort_keys=False)
