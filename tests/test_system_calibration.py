@@ -4,7 +4,8 @@ The calibration is measured first on the pure sim of ``config/rig_sim.yaml`` (th
 protocol, :mod:`jamming_control.characterize.sim_port`) and given to ``jamming up
 --calibration``. Then, through ROS only: the mode manager's ``calibration`` parameter is that
 file and read-only; the fingers are jammed and held; ``/diagnostics`` shows each finger line's
-leak OK for a minute's hold with its calibrated baseline; a leak opened on ``finger_left`` with
+leak OK for a 10-minute hold (``JAMMING_QUIET_HOLD_S``, default 600 s) with its calibrated
+baseline, never a warning; a leak opened on ``finger_left`` with
 ``sim/inject_fault`` (time constant 20 s: ``G = V / 20``, V from the rig description's ``sim:``
 section) is flagged WARN within the stated time, its rate within 20 % of ``G |p| / V`` at the
 chamber pressure the sim's ground truth reports.
@@ -13,6 +14,7 @@ chamber pressure the sim's ground truth reports.
 from __future__ import annotations
 
 import math
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -22,6 +24,9 @@ import yaml
 from system_stack import CONFIG, SystemStack, session_args
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.system]
+
+#: The hold without a leak that must raise no alarm, s (the issue: 10 minutes).
+QUIET_HOLD_S = float(os.environ.get('JAMMING_QUIET_HOLD_S', '600'))
 
 #: WARN within this long of the leak opening (one 3 s estimator window plus a 10 Hz report).
 FLAGGED_WITHIN_S = 5.0
@@ -65,6 +70,7 @@ def _leak_status(stack: SystemStack, line: str, timeout: float,
     raise AssertionError(f'no matching leak status of {line} within {timeout} s; last {seen}')
 
 
+@pytest.mark.timeout(QUIET_HOLD_S + 400.0)
 def test_a_calibrated_stack_watches_held_lines_and_flags_a_leak_opened_mid_hold(
         tmp_path: Path) -> None:
     from jamming_control.cli import up
@@ -94,12 +100,19 @@ def test_a_calibrated_stack_watches_held_lines_and_flags_a_leak_opened_mid_hold(
             _, result, _ = stack.pinch()  # the finger lines hold their vacuum in GRASP_HOLD
             assert result.success, result.message
             stack.wait_mode('GRASP_HOLD', 10.0)
-            hold_end = time.monotonic() + 60.0
-            while time.monotonic() < hold_end:  # a minute's hold: never a warning
+            hold_end = time.monotonic() + QUIET_HOLD_S
+            checks = 0
+            while time.monotonic() < hold_end:  # a long hold without a leak: never a warning
                 left = _leak_status(stack, 'finger_left', 10.0)
                 assert left['level'] == '0', left
                 assert left['calibrated_baseline'].endswith('kPa'), left
+                for line in ('finger_right',):
+                    assert _leak_status(stack, line, 10.0)['level'] == '0'
+                assert stack.mode() == 'GRASP_HOLD'
+                checks += 1
                 time.sleep(1.0)
+            print(f'\nno leak alarm in a {QUIET_HOLD_S:.0f} s hold ({checks} checks of both '
+                  'finger lines)')
             volume = yaml.safe_load(CONFIG.read_text())['sim']['pneumatics']['lines'][
                 'finger_left']['volume_m3']
             response = stack.call(InjectFault, 'sim/inject_fault', InjectFault.Request(
