@@ -45,6 +45,9 @@ def test_holders_names_the_processes_that_have_a_file_open_through_a_symlink(
 
 
 def test_stop_signals_turn_sigint_and_sigterm_into_a_flag_and_count_them() -> None:
+    # What was installed before (Python's default, or SIG_IGN when the run was started in the
+    # background by a non-interactive shell) is what the context must put back.
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     woken: list[bool] = []
     with StopSignals(wake=lambda: woken.append(True)) as stop:
         assert not stop.requested and stop.cause == ''
@@ -55,7 +58,7 @@ def test_stop_signals_turn_sigint_and_sigterm_into_a_flag_and_count_them() -> No
         time.sleep(0.01)
         assert stop.count == 2 and stop.cause == 'SIGTERM'
     assert woken == [True, True]
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert {sig: signal.getsignal(sig) for sig in before} == before
 
 
 def start_sim(ros_run: Callable[..., Any], ros_probe: Any, run_dir: Path,
