@@ -36,6 +36,7 @@ values, so the behaviours run as before. Pure (no ROS, no I/O); immutable, threa
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, fields, replace
@@ -151,12 +152,16 @@ class CalibratedRig(RigDescription):
     nominal_mu: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
     calibration_source: str = ''
 
+    @functools.cached_property
+    def _timings(self) -> Mapping[str, LineTiming]:
+        # Built once: the hold monitor asks for a held line's timing on every control tick.
+        lines = {} if self.calibration is None else self.calibration.lines
+        return MappingProxyType({line: LineTiming.from_calibration(line, cal)
+                                 for line, cal in lines.items()})
+
     def timing(self, line: str) -> LineTiming | None:
         """The calibrated timing of ``line``; None when the calibration does not cover it."""
-        if self.calibration is None:
-            return None
-        cal = self.calibration.lines.get(line)
-        return None if cal is None else LineTiming.from_calibration(line, cal)
+        return self._timings.get(line)
 
 
 def with_calibration(rig: RigDescription, calibration: Calibration,
