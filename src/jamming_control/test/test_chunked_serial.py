@@ -76,3 +76,31 @@ def test_a_size_limit_returns_that_many_bytes_and_keeps_the_rest(
     time.sleep(0.05)
     assert port.read_until(b'>', 4) == b'abcd'
     assert port.read(10) == b'ef'
+
+
+@pytest.mark.parametrize('chunks', [
+    [b'relay readall\n\r0004\n\r>'],
+    [b'adc read 1\n\r', b'1023\n\r>', b'tail'],
+    [b'ver\n\r000', b'00008\n\r>>'],
+    [b'no terminator'],
+])
+def test_reads_return_what_pyserial_returns_for_the_same_bytes(chunks: list[bytes]) -> None:
+    import serial  # the reference: pyserial's own read_until on its own port
+
+    got = []
+    for make in (lambda path: ChunkedOpener(SerialSettings(path, 115200, 0.2))(),
+                 lambda path: serial.Serial(path, 115200, timeout=0.2)):
+        master, slave = os.openpty()
+        tty.setraw(master)
+        tty.setraw(slave)
+        port = make(os.ttyname(slave))
+        try:
+            for chunk in chunks:
+                os.write(master, chunk)
+                time.sleep(0.02)
+            got.append([port.read_until(b'>'), port.read_until(b'>')])
+        finally:
+            port.close()
+            os.close(master)
+            os.close(slave)
+    assert got[0] == got[1]
