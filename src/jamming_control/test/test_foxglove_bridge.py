@@ -243,6 +243,28 @@ def test_a_service_call_reaches_the_ros_service_with_its_fields_and_returns_its_
     assert [(r.line, r.setpoint_pa) for r in received] == [('actuator', 16_000.0)]
 
 
+def test_a_call_to_a_service_whose_server_has_gone_fails_naming_the_wait_and_the_next_step(
+        ros_run: Any, side: Side) -> None:
+    from rclpy.serialization import serialize_message
+
+    from jamming_interfaces.srv import SetLinePressure
+
+    server = side.node.create_service(SetLinePressure, '/set_line_pressure',
+                                      lambda request, response: response)
+    _, url = start_bridge(ros_run, 'graph_period_s:=5.0', 'service_timeout_s:=1.0')
+    with FoxgloveClient(url) as client:
+        service = client.service('/set_line_pressure', timeout=20.0)
+        side.node.destroy_service(server)
+        deadline = time.monotonic() + 5.0
+        while side.node.count_services('/set_line_pressure') and time.monotonic() < deadline:
+            time.sleep(0.05)
+        answer = client.call_service(service['id'], bytes(serialize_message(
+            SetLinePressure.Request(line='actuator', setpoint_pa=16_000.0))))
+    assert answer == {'op': 'serviceCallFailure', 'serviceId': service['id'], 'callId': 1,
+                      'message': 'RuntimeError: service /set_line_pressure is not available '
+                                 'after 1 s (is the stack up?)'}
+
+
 def test_the_recorder_services_are_exposed_and_answer_through_the_bridge(
         ros_run: Any, tmp_path: Any) -> None:
     from rclpy.serialization import deserialize_message

@@ -420,13 +420,18 @@ class FoxgloveBridgeNode(Node):
 
     def _service_handler(self, service: _Service) -> Callable[[Any], bytes]:
         def handle(request: Any) -> bytes:
-            """Server thread: CDR request in, CDR response out; raising fails the call."""
+            """Server thread: CDR request in, CDR response out; raising fails the call.
+
+            Blocks up to ``service_timeout_s`` for the server to match (the graph can show a
+            service before this client has matched it) and as long again for the answer.
+            """
             if request.encoding != 'cdr':
                 raise ValueError(f'{service.name}: request encoding {request.encoding!r} is not '
                                  "supported, send 'cdr'")
             message = deserialize_message(request.payload, service.srv_type.Request)
-            if not service.client.service_is_ready():
-                raise RuntimeError(f'service {service.name} is not available (is the stack up?)')
+            if not service.client.wait_for_service(timeout_sec=self.service_timeout_s):
+                raise RuntimeError(f'service {service.name} is not available after '
+                                   f'{self.service_timeout_s:g} s (is the stack up?)')
             future = service.client.call_async(message)
             done = threading.Event()
             future.add_done_callback(lambda _f: done.set())
@@ -447,13 +452,19 @@ class FoxgloveBridgeNode(Node):
             return future.result()
 
         def handle(request: Any) -> bytes:
-            """Server thread: a CDR goal in, the CDR result out once the goal has ended."""
+            """Server thread: a CDR goal in, the CDR result out once the goal has ended.
+
+            Blocks up to ``service_timeout_s`` for the action server to match (the graph shows
+            an action before this client has matched all its services), as long again for the
+            goal response and up to ``action_timeout_s`` for the result.
+            """
             if request.encoding != 'cdr':
                 raise ValueError(f'{service.name}: request encoding {request.encoding!r} is not '
                                  "supported, send 'cdr'")
             goal = deserialize_message(request.payload, service.srv_type.Goal)
-            if not service.client.server_is_ready():
-                raise RuntimeError(f'action {service.name} is not available (is the stack up?)')
+            if not service.client.wait_for_server(timeout_sec=self.service_timeout_s):
+                raise RuntimeError(f'action {service.name} is not available after '
+                                   f'{self.service_timeout_s:g} s (is the stack up?)')
             handle = wait(service.client.send_goal_async(goal), self.service_timeout_s,
                           'no goal response')
             if not handle.accepted:
