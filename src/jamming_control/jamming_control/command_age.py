@@ -92,8 +92,9 @@ class CommandAgeGate:
     """Refuses commands older than ``max_age_s`` (s) by their sender's stamp, skew-free.
 
     ``accept_unstamped``: whether a zero stamp passes (see the module docstring). Counters
-    (``accepted``, ``unstamped``, ``refused``) and ``last_refusal`` (its message, '' if none) are
-    for the driver's ``/diagnostics``.
+    (``accepted``, ``unstamped``, ``refused``), ``oldest_accepted_s`` (the largest age passed, s:
+    the margin left under the limit) and ``last_refusal`` (its message, '' if none) are for the
+    driver's ``/diagnostics``.
 
     :raises ValueError: ``max_age_s`` not finite or not above zero.
     """
@@ -109,6 +110,7 @@ class CommandAgeGate:
         self.accepted = 0
         self.unstamped = 0
         self.refused = 0
+        self.oldest_accepted_s: float | None = None
         self.last_refusal = ''
 
     def heartbeat(self, stamp: int, received: int) -> None:
@@ -144,6 +146,8 @@ class CommandAgeGate:
                 'waited in the network (DDS resends what was sent during an outage) and nothing '
                 'was sent to the device; send it again if it is still wanted')
         self.accepted += 1
+        if self.oldest_accepted_s is None or age > self.oldest_accepted_s:
+            self.oldest_accepted_s = age
         return age
 
     def describe_offset(self) -> str:
@@ -161,6 +165,8 @@ class CommandAgeGate:
                 'commands_stamped_accepted': str(self.accepted),
                 'commands_unstamped': str(self.unstamped),
                 'commands_refused_stale': str(self.refused),
+                'oldest_accepted_age_s': ('none' if self.oldest_accepted_s is None
+                                          else f'{self.oldest_accepted_s:.3f}'),
                 'clock_offset_s': 'unknown' if offset is None else f'{offset / NS_PER_S:.6f}',
                 'clock_offset_beats': str(self.clock.beats),
                 'last_stale_refusal': self.last_refusal}

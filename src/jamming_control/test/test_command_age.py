@@ -153,14 +153,17 @@ def test_a_limit_that_is_not_a_positive_number_of_seconds_is_refused(bad: float)
 def test_the_report_gives_the_limit_the_counters_and_the_offset() -> None:
     gate = CommandAgeGate(1.0)
     assert gate.report()['clock_offset_s'] == 'unknown'
+    assert gate.report()['oldest_accepted_age_s'] == 'none'
     clocks = TwoClocks(gate, -0.25)
     clocks.beat(2 * MS)
+    clocks.command(300 * MS)
     clocks.command(3 * MS)
     gate.check('set_state', 0, clocks.now)
     with pytest.raises(StaleCommandError):
         clocks.command(2 * S)
     assert gate.report() == {
-        'command_max_age_s': '1.000', 'commands_stamped_accepted': '1',
+        'command_max_age_s': '1.000', 'commands_stamped_accepted': '2',
         'commands_unstamped': '1', 'commands_refused_stale': '1',
+        'oldest_accepted_age_s': '0.298',
         'clock_offset_s': '-0.248000', 'clock_offset_beats': '1',
         'last_stale_refusal': gate.last_refusal}

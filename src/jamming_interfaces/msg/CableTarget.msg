@@ -10,3 +10,8 @@ uint8 mode
 float64 target_travel_m     # m from home, within the configured travel limits
 float64 target_tension_n    # N, within [0, max tension]
 float64 max_speed_m_s       # cable speed limit for this move, m/s (0 = configured default)
+
+# Sender's clock when the command was sent (ROS time, UNIX epoch). The drivers refuse a command
+# older than their command_max_age_s (a message DDS resent after a network outage); zero means
+# unstamped (a hand-typed `ros2 ... call`), accepted unless the driver requires stamps.
+builtin_interfaces/Time stamp

@@ -12,6 +12,15 @@ What every driver node does, implemented once here:
 - a watchdog on the steady clock: once armed by a command or a heartbeat from the supervisor
   (``heartbeat_topic``), silence for ``watchdog_timeout_s`` takes the device to its safe state
   (checked after every poll, or every :data:`WATCHDOG_CHECK_S` when the poll is slower);
+- stale commands refused by their stamps (:mod:`jamming_control.command_age`): a command whose
+  ``stamp`` is older than ``command_max_age_s`` (default: the watchdog time), measured skew-free
+  against the supervisor's clock as its heartbeats show it, is refused with the age and the next
+  step, sends nothing to the device and does not feed the watchdog (DDS resends what was sent
+  during a network outage shorter than its lease: such a command must not undo the safe state the
+  watchdog reached meanwhile); a zero stamp (unstamped, e.g. a hand-typed ``ros2 service call``)
+  is accepted unless ``accept_unstamped`` is false. Refusals are logged and put on
+  ``/diagnostics`` (WARN with the refusal for :data:`STALE_REPORT_S`, counters and the clock
+  offset always);
 - pure-layer errors are converted once, here, into failed responses and diagnostics.
 
 Threading: every driver node runs on a SingleThreadedExecutor (:func:`run_node`), so timers and
@@ -48,6 +57,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Header
 
+from jamming_control.command_age import CommandAgeGate, stamp_ns
 from jamming_control.devices.transport import ConnectionState
 from jamming_control.errors import JammingControlError
 from jamming_control.nodes.params import Params
@@ -66,6 +76,13 @@ WATCHDOG_CHECK_S = 0.05
 #: At process exit a driver waits this long for the supervisor (the publishers of its heartbeat
 #: topic) to stop first, so the supervisor's last commands still land; then it goes safe, s.
 SUPERVISOR_EXIT_WAIT_S = 2.0
+
+#: ``command_max_age_s`` when neither it nor the watchdog is set, s.
+DEFAULT_COMMAND_MAX_AGE_S = 1.0
+
+#: After a stale command was refused, ``/diagnostics`` is WARN with the refusal this long, s
+#: (then OK again, the refusal count staying in its values).
+STALE_REPORT_S = 10.0
 
 # The transport's "link lost (...); <what>, next attempt in N s; command rejected, not queued":
 # true while a configured node reconnects, not after a failed configure (nothing retries then).
@@ -128,6 +145,19 @@ class DriverNode(LifecycleNode):
             '(0 disables; armed by the first command or heartbeat)', 0.0, 3600.0)
         self.heartbeat_topic = self.params.string(
             'heartbeat_topic', 'jamming/heartbeat', 'supervisor heartbeat (std_msgs/Header)')
+        max_age = self.params.floating(
+            'command_max_age_s', 0.0,
+            'refuse a stamped command older than this, s, measured against the supervisor clock '
+            'its heartbeats show (0: watchdog_timeout_s, or '
+            f'{DEFAULT_COMMAND_MAX_AGE_S:.1f} s when the watchdog is off)', 0.0, 3600.0)
+        self.command_max_age_s = max_age if max_age > 0.0 else (
+            self.watchdog_timeout_s if self.watchdog_timeout_s > 0.0
+            else DEFAULT_COMMAND_MAX_AGE_S)
+        self.accept_unstamped = self.params.boolean(
+            'accept_unstamped', True,
+            'accept a command with a zero stamp (hand-typed ros2 calls, tools that do not stamp)')
+        self.command_age = CommandAgeGate(self.command_max_age_s, self.accept_unstamped)
+        self._stale_at: float | None = None  # steady time of the last stale refusal
         self.diagnostics_period_s = self.params.floating(
             'diagnostics_period_s', 1.0, 'period of /diagnostics messages, s', 0.05, 60.0)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -350,10 +380,33 @@ class DriverNode(LifecycleNode):
         """A command arrived: arm or feed the watchdog."""
         self._feed_watchdog()
 
-    def guarded(self, action: Callable[[], str]) -> tuple[bool, str]:
-        """Run a command; convert the package's errors into (accepted, message) once, here."""
+    def check_fresh(self, what: str, stamp: Time) -> None:
+        """Refuse a command older than ``command_max_age_s`` by its ``stamp`` (zero: unstamped).
+
+        Called before anything is sent; a refusal is counted, logged by the caller and put on
+        ``/diagnostics`` at once. Executor thread only.
+
+        :raises StaleCommandError: with the age, the limit, the clock offset and the next step.
+        """
+        try:
+            self.command_age.check(what, stamp_ns(stamp.sec, stamp.nanosec),
+                                   self.get_clock().now().nanoseconds)
+        except JammingControlError:
+            self._stale_at = time.monotonic()
+            self.publish_diagnostics()
+            raise
+
+    def guarded(self, action: Callable[[], str], what: str = '',
+                stamp: Time | None = None) -> tuple[bool, str]:
+        """Run a command; convert the package's errors into (accepted, message) once, here.
+
+        With a ``stamp`` the command named ``what`` is first checked by :meth:`check_fresh`;
+        a refused one neither runs nor feeds the watchdog.
+        """
         try:
             self.require_active()
+            if stamp is not None:
+                self.check_fresh(what, stamp)
             self.note_command()
             return True, action()
         except JammingControlError as error:
@@ -361,7 +414,9 @@ class DriverNode(LifecycleNode):
             return False, str(error)
 
     # ---------------------------------------------------------------- watchdog
-    def _on_heartbeat(self, _msg: Header) -> None:
+    def _on_heartbeat(self, msg: Header) -> None:
+        self.command_age.heartbeat(stamp_ns(msg.stamp.sec, msg.stamp.nanosec),
+                                   self.get_clock().now().nanoseconds)
         self._feed_watchdog()
 
     def _feed_watchdog(self) -> None:
@@ -424,12 +479,16 @@ class DriverNode(LifecycleNode):
         report = self._last_report or LinkReport(Connection.STATE_DISCONNECTED, 'not configured')
         status = DiagnosticStatus(name=f'{self.get_name()}: {self.device_name}',
                                   hardware_id=self.device_name)
-        if report.state == Connection.STATE_CONNECTED and not self._watchdog_tripped:
-            status.level = DiagnosticStatus.OK
-            status.message = 'connected' if self._active else 'connected, inactive'
-        elif report.state == Connection.STATE_CONNECTED:
+        stale = self._stale_at is not None and time.monotonic() - self._stale_at < STALE_REPORT_S
+        if report.state == Connection.STATE_CONNECTED and self._watchdog_tripped:
             status.level = DiagnosticStatus.WARN
             status.message = self._watchdog_tripped
+        elif report.state == Connection.STATE_CONNECTED and stale:
+            status.level = DiagnosticStatus.WARN
+            status.message = self.command_age.last_refusal
+        elif report.state == Connection.STATE_CONNECTED:
+            status.level = DiagnosticStatus.OK
+            status.message = 'connected' if self._active else 'connected, inactive'
         elif not self._configured:
             status.level = DiagnosticStatus.STALE
             status.message = report.detail or 'not configured'
@@ -437,7 +496,8 @@ class DriverNode(LifecycleNode):
             status.level = DiagnosticStatus.ERROR
             status.message = report.detail or 'disconnected'
         values = {'active': str(self._active), 'reconnects': str(report.reconnects),
-                  'rx_errors': str(report.rx_errors), **report.values}
+                  'rx_errors': str(report.rx_errors), **self.command_age.report(),
+                  **report.values}
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         self.diagnostics_pub.publish(DiagnosticArray(header=Header(stamp=self.stamp()),
                                                      status=[status]))

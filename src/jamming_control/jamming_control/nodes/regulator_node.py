@@ -5,7 +5,8 @@ Interfaces (relative to the node, so ``/vacuum_regulator/pressure`` for a node o
 - ``~/pressure`` ``sensor_msgs/FluidPressure``: ABSOLUTE pressure, Pa (gauge reading + ambient);
 - ``~/state`` ``jamming_interfaces/LineState``: setpoint and measured gauge Pa, status codes;
 - ``~/connection`` ``jamming_interfaces/Connection`` (latched), ``/diagnostics``;
-- ``~/set_pressure`` ``jamming_interfaces/SetLinePressure``: setpoint, gauge Pa;
+- ``~/set_pressure`` ``jamming_interfaces/SetLinePressure``: setpoint, gauge Pa; refused, and
+  nothing sent, when its ``stamp`` is older than ``command_max_age_s`` (:mod:`.driver_base`);
 - ``~/hold`` ``std_srvs/SetBool``: true holds the valve (``hold_mode``), false cancels the hold.
 
 At open the node stops a streaming device (``@@ <id>``), reads its firmware (``VE``) and model
@@ -160,7 +161,8 @@ class RegulatorNode(DriverNode):
             response.accepted = False
             response.message = f'setpoint_pa must be finite, got {request.setpoint_pa}'
             return response
-        response.accepted, response.message = self.guarded(apply)
+        response.accepted, response.message = self.guarded(apply, 'set_pressure',
+                                                           request.stamp)
         return response
 
     def _on_hold(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:

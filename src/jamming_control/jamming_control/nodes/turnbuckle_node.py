@@ -30,7 +30,9 @@ refused at arm time with a message naming the version found.
 finger or mode, not active, limits, e-stop latched) with the reason in ``Result.message``.
 
 Every target is checked against the finger's travel and tension limits before any frame is
-sent. Travel moves are ramped here at ``max_speed_m_s`` so a stop is immediate. Safe state: every
+sent. A cable target or goal whose ``stamp`` is older than ``command_max_age_s`` is refused
+on arrival, and nothing sent (:mod:`.driver_base`): a refused goal is aborted with the reason.
+Travel moves are ramped here at ``max_speed_m_s`` so a stop is immediate. Safe state: every
 axis IDLE (no torque). The CAN bus is opened in ``configure`` with ``can_interface``,
 ``can_channel`` and ``can_bitrate`` (socketcan, slcan, virtual ...); when it fails it is reopened
 with bounded backoff and the axes stay disarmed until the next command. An ``slcan`` bus is
@@ -484,6 +486,13 @@ class TurnbuckleNode(DriverNode):
                               f"{', '.join(self.fingers)}") from None
 
     def _on_cable_target(self, msg: CableTarget) -> None:
+        # Checked on arrival (executor thread), not in the lane: the age is the network's, and a
+        # target queued behind an arming is not stale for having waited there.
+        try:
+            self.check_fresh(f"cable_target for '{msg.finger}'", msg.stamp)
+        except JammingControlError as error:
+            self.get_logger().warning(f'refused: {error}')
+            return
         lane = self.lanes.get(msg.finger)
         if lane is None:
             self._on_target(msg)  # refused at once: unknown finger
@@ -596,6 +605,7 @@ class TurnbuckleNode(DriverNode):
         try:
             self.check_goal(goal)
             self.require_active()
+            self.check_fresh(f"move_cable goal for '{goal.finger}'", goal.stamp)
             self.note_command()
             if goal.mode == MoveCable.Goal.MODE_TENSION:
                 await self._in_lane(goal.finger, lambda: self.start_tension(

@@ -10,6 +10,9 @@ Interfaces:
   closings, one read-back, all openings, one read-back); what the mode manager's safe state uses;
 - ``~/connection`` (latched), ``/diagnostics``.
 
+Both services refuse a request whose ``stamp`` is older than ``command_max_age_s``, and send
+nothing (:mod:`.driver_base`).
+
 Parameters: ``port``, ``board_model`` (a board of :mod:`~jamming_control.devices.capabilities`;
 it sets the relays and analog inputs; empty: the board with ``relay_count`` relays),
 ``relay_count``, ``line_names`` and per line ``lines.<name>.inlet_channel``,
@@ -185,7 +188,7 @@ class ValveNode(DriverNode):
             response.state = state
             return f'{request.line}: {_state_text(state)}'
 
-        response.accepted, response.message = self.guarded(apply)
+        response.accepted, response.message = self.guarded(apply, 'set_state', request.stamp)
         return response
 
     def _on_set_states(self, request: SetValveStates.Request,
@@ -202,7 +205,7 @@ class ValveNode(DriverNode):
             return ', '.join(f'{line}: {_state_text(state)}'
                              for line, state in zip(lines, response.states, strict=True))
 
-        response.accepted, response.message = self.guarded(apply)
+        response.accepted, response.message = self.guarded(apply, 'set_states', request.stamp)
         return response
 
     def _apply(self, requested: dict[str, int]) -> list[int]:
