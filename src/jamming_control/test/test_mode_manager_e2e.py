@@ -438,6 +438,40 @@ def test_release_after_a_pinch_vents_every_line_and_slackens_the_cables(rig: Sta
     assert all(state == VALVE_VENT for state in rig.valve_states().values())
 
 
+def test_the_drivers_take_every_command_of_the_mode_manager_stamped_and_refuse_none_as_stale(
+        rig: Stack) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from jamming_interfaces.action import Grasp
+
+    diagnostics = Topic(rig.ros.node, DiagnosticArray, '/diagnostics', 50)
+    status, result, _ = rig.goal('grasp', Grasp.Goal(grasp_type=Grasp.Goal.PINCH))
+    assert status == STATUS_SUCCEEDED, result.message
+    status, result, _ = rig.release()
+    assert status == STATUS_SUCCEEDED, result.message
+    since = time.monotonic()
+    values = {}
+    for name in ('vacuum_regulator', 'pressure_regulator', 'valves', 'turnbuckles'):
+        _, msg = diagnostics.wait_for(lambda m, n=name: any(
+            s.name.startswith(f'{n}:') for s in m.status), 5.0, since, f'{name} diagnostics')
+        status_of = next(s for s in msg.status if s.name.startswith(f'{name}:'))
+        values[name] = {kv.key: kv.value for kv in status_of.values}
+    print('\ncommands at the drivers (stamped accepted / unstamped / refused stale, oldest '
+          'accepted age, clock offset): ' + '; '.join(
+              f"{n} {v['commands_stamped_accepted']}/{v['commands_unstamped']}/"
+              f"{v['commands_refused_stale']}, {v['oldest_accepted_age_s']} s, "
+              f"{v['clock_offset_s']} s" for n, v in values.items()))
+    for name, v in values.items():
+        # Only the mode manager commands the drivers here, and it stamps every command.
+        assert v['commands_unstamped'] == '0', (name, v)
+        assert v['commands_refused_stale'] == '0', (name, v['last_stale_refusal'])
+        # One host: the offset is the fastest heartbeat's delivery, well under the limit.
+        assert 0.0 <= float(v['clock_offset_s']) < 0.5, (name, v['clock_offset_s'])
+    for name in ('vacuum_regulator', 'valves', 'turnbuckles'):  # what a pinch commands
+        assert int(values[name]['commands_stamped_accepted']) > 0, (name, values[name])
+        assert float(values[name]['oldest_accepted_age_s']) < WATCHDOG_S
+
+
 # ------------------------------------------------------------------------------- one at a time
 
 

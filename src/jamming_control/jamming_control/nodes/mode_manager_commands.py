@@ -8,6 +8,11 @@ never answers within :data:`COMMAND_REPLY_TIMEOUT_S`, is reported to ``on_failed
 owner, message)``; every outcome, good or bad, also to the ``on_result`` given with the
 command (:data:`ResultCallback`): the driver's response carries its read-back.
 
+Every request and cable target is stamped with the node's clock when it goes out (not when it
+was queued), so the drivers can refuse one that DDS delivers late, e.g. resent after a network
+outage (:mod:`jamming_control.command_age`; the drivers measure the age against this clock as
+the heartbeat, stamped by the same clock, shows it).
+
 Thread-safety: call :meth:`CommandSender.execute` and :meth:`CommandSender.expire` with
 ``lock`` held; the service-response callbacks take it themselves.
 """
@@ -57,6 +62,7 @@ class CommandSender:
                  turnbuckles: str, on_failed: FailedCallback) -> None:
         self.lock = lock
         self._on_failed = on_failed
+        self._clock = node.get_clock()
         self.pressure_clients = {r: node.create_client(SetLinePressure, f'{r}/set_pressure')
                                  for r in rig.regulators}
         self.valve_client = node.create_client(SetValveStates, f'{valves}/set_states')
@@ -92,14 +98,16 @@ class CommandSender:
         command = batch[0][0]
         if isinstance(command, SetPressure):
             client = self.pressure_clients[command.regulator]
-            request: Any = SetLinePressure.Request(setpoint_pa=float(command.setpoint_pa))
+            request: Any = SetLinePressure.Request(setpoint_pa=float(command.setpoint_pa),
+                                                   stamp=self._stamp())
         else:
             batch += queue
             queue.clear()
             states = valve_batch(c for c, _owner, _cb in batch if isinstance(c, SetValve))
             client = self.valve_client
             request = SetValveStates.Request(
-                lines=list(states), states=[VALVE_MSG[state] for state in states.values()])
+                lines=list(states), states=[VALVE_MSG[state] for state in states.values()],
+                stamp=self._stamp())
         if not client.service_is_ready():
             self._failed_batch(batch, f'{client.srv_name} is not available')
             self._pump(key)
@@ -142,6 +150,10 @@ class CommandSender:
                                       f'{COMMAND_REPLY_TIMEOUT_S:.1f} s')
             self._pump(key)
 
+    def _stamp(self) -> Any:
+        """Now on the node's clock, as a ``builtin_interfaces/Time`` for a command's stamp."""
+        return self._clock.now().to_msg()
+
     def _failed_batch(self, batch: list[_Entry], message: str, response: Any = None) -> None:
         for command, owner, on_result in batch:
             self._on_failed(command, owner, message)
@@ -149,7 +161,7 @@ class CommandSender:
                 on_result(command, False, message, response)
 
     def _publish_cable(self, command: MoveCable | StopCable | IdleCable) -> None:
-        msg = CableTarget(finger=command.finger)
+        msg = CableTarget(finger=command.finger, stamp=self._stamp())
         if isinstance(command, MoveCable):
             msg.mode = (CableTarget.MODE_TENSION if command.mode is CableMode.TENSION
                         else CableTarget.MODE_TRAVEL)
