@@ -21,9 +21,11 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import queue
 import re
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -292,3 +294,113 @@ def test_a_third_host_on_another_subnet_of_the_same_wire_sees_nothing_of_the_rig
     # Only what a switch floods (ARP, IPv6 neighbour discovery) reaches it: no DDS traffic,
     # which would be several kB/s (heartbeat 10 Hz, state topics 20-50 Hz).
     assert received < 5_000
+
+
+class _Lines:
+    """The stdout lines of a process, read by a thread, for waits with a timeout."""
+
+    def __init__(self, process: subprocess.Popen[str]) -> None:
+        self.process = process
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.seen: list[str] = []
+        assert process.stdout is not None
+        stdout = process.stdout
+        threading.Thread(target=lambda: [self.lines.put(line) for line in iter(
+            stdout.readline, '')], daemon=True).start()
+
+    def next_json(self, timeout: float) -> dict[str, Any]:
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                line = self.lines.get(timeout=max(0.01, deadline - time.monotonic()))
+            except queue.Empty:
+                raise AssertionError(f'no JSON line within {timeout} s; output so far:\n'
+                                     + ''.join(self.seen[-40:])) from None
+            self.seen.append(line)
+            if line.startswith('{'):
+                out: dict[str, Any] = json.loads(line)
+                return out
+
+    def say(self, word: str) -> None:
+        assert self.process.stdin is not None
+        self.process.stdin.write(word + '\n')
+        self.process.stdin.flush()
+
+
+STALE_SETPOINT_PA = -50_000.0  # what the stale set_pressure asks of the vacuum regulator
+STALE_TRAVEL_M = 0.01          # what the stale cable target asks of the left finger
+_STALE_LOG = r'refused: stale command refused: {what} stamped (\d+\.\d\d) s before it arrived'
+
+
+def test_commands_sent_straight_to_the_drivers_during_a_partition_are_refused_as_stale_after_it(
+        split: Split) -> None:
+    # During a 6 s partition (shorter than the DDS lease, so the participants stay matched and
+    # their reliable writers resend) the supervisor side sends a cable target and a set_pressure
+    # call straight to the drivers. When the link is back DDS delivers them; the drivers must
+    # refuse them by their stamps, and the device state must show they were never applied.
+    rig_watch, rig_rows_path = split.watch(split.rig, 45.0, 'rig-stale')
+    sender = subprocess.Popen(
+        [*split.supervisor.exec_prefix(), sys.executable, str(CLIENT), 'stale',
+         str(STALE_SETPOINT_PA), str(STALE_TRAVEL_M)], env=split.env(split.supervisor),
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    out = _Lines(sender)
+    patterns = {'vacuum_regulator': _STALE_LOG.format(what='set_pressure'),
+                'turnbuckles': _STALE_LOG.format(what="cable_target for 'left'")}
+    try:
+        ready = out.next_json(90.0)
+        assert ready['ready'], ready
+        assert harness.wait_until(lambda: rig_rows_path.exists()
+                                  and 'heartbeat' in rig_rows_path.read_text(), 20.0)
+        down = time.monotonic()
+        split.rig.set_link(False)
+        time.sleep(0.3)
+        out.say('send')
+        sent = out.next_json(10.0)['t']
+        time.sleep(6.0 - (time.monotonic() - down))
+        split.rig.set_link(True)
+        up = time.monotonic()
+
+        def refused() -> bool:
+            logs = split.driver_logs()
+            return all(re.search(p, logs[n]) for n, p in patterns.items())
+
+        arrived = harness.wait_until(refused, 30.0, interval=0.2)
+        refused_s = time.monotonic() - up
+        time.sleep(2.0)  # a late application would show in the device state by now
+        out.say('done')
+        reply = out.next_json(20.0)
+    finally:
+        if sender.poll() is None:
+            sender.kill()
+        sender.wait(timeout=10.0)
+        rig_watch.terminate()
+        rig_watch.wait(timeout=20.0)
+    logs = split.driver_logs()
+    assert arrived, {n: re.findall(r'refused: .*', logs[n])[-3:] for n in patterns}
+    ages = {n: float(match.group(1)) for n, p in patterns.items()
+            if (match := re.search(p, logs[n])) is not None}
+    rows = [json.loads(line) for line in rig_rows_path.read_text().splitlines()]
+    after = [r for r in rows if r['t'] >= down]
+    setpoints = [r['setpoint_pa'] for r in after if r['topic'] == 'vacuum_regulator/state']
+    left = [r for r in after if r['topic'] == 'cable_state' and r['finger'] == 'left']
+    stale_counts = {n: logs[n].count('refused: stale command refused') for n in DRIVER_NODES}
+    print(f'\nstale commands: sent {sent - down:.2f} s into a 6.0 s partition; both refused '
+          f'{refused_s:.2f} s after the link came back, at ages ' + ', '.join(
+              f'{n} {a:.2f} s' for n, a in ages.items()) + f'; the sender got {reply["response"]}'
+          f"; stale refusals per driver (the mode manager's own sends included): {stale_counts}"
+          f'; vacuum setpoints read back after the partition began: {min(setpoints):.0f}..'
+          f'{max(setpoints):.0f} Pa in {len(setpoints)} readings; left cable: axis states '
+          f'{sorted({r["axis_state"] for r in left})}, travel up to '
+          f'{max(r["travel_m"] for r in left) * 1000:.2f} mm in {len(left)} readings')
+    for name, age in ages.items():
+        # Stamped when sent, delivered once the link was back: at least that long on the way.
+        assert age >= up - sent - 0.2, (name, age, up - sent)
+    if reply['response'] is not None:  # the refusal travels back to the sender too
+        assert not reply['response']['accepted']
+        assert reply['response']['message'].startswith('stale command refused: set_pressure')
+    # Device state, read back from the devices on the rig side: neither command was applied.
+    assert setpoints and left, (len(setpoints), len(left))
+    assert all(abs(s) < 1_000.0 for s in setpoints), (min(setpoints), max(setpoints))
+    assert all(r['axis_state'] != 8 for r in left)  # never armed (8: CLOSED_LOOP_CONTROL)
+    assert all(abs(r['travel_m']) < 0.001 and abs(r['target_travel_m'] - STALE_TRAVEL_M) > 0.005
+               for r in left)

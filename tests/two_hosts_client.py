@@ -13,10 +13,17 @@ tests/two_hosts_client.py VERB ...``; each verb prints one JSON object on its la
   SOFT; prints the time each took.
 - ``watch SECONDS OUT``: write every grasper_state, /diagnostics status and driver connection
   message arriving for SECONDS to OUT (JSON lines with the steady-clock arrival time, which is
-  the same clock as the test's: CLOCK_MONOTONIC is not namespaced); heartbeats and
-  ``vacuum_regulator/state`` arrivals too. Works without the supervisor (the rig side's view).
+  the same clock as the test's: CLOCK_MONOTONIC is not namespaced); heartbeats, the
+  ``vacuum_regulator/state`` setpoint and measured pressure, and every finger's cable state
+  (axis state, travel, target) too. Works without the supervisor (the rig side's view).
 - ``latency COUNT``: COUNT calls of ``/vacuum_regulator/set_pressure`` (0 Pa: the safe setpoint)
   and their round-trip times in ms.
+- ``stale PA TRAVEL_M``: commands straight to the drivers, driven line by line on stdin. Once the
+  drivers' endpoints are matched it prints ``{"ready": ...}``; on ``send`` it publishes a
+  ``left`` cable target to TRAVEL_M and calls ``/vacuum_regulator/set_pressure`` with PA, both
+  stamped now, and prints ``{"sent": ...}``; on ``done`` it prints what came back (the call's
+  response, if any) and exits. The process stays up in between, so its DDS writers resend what
+  the network lost.
 
 Expectations are not computed here; the test judges what this prints.
 """
@@ -142,7 +149,7 @@ def watch(seconds: float, out_path: str) -> int:
     from std_msgs.msg import Header
     from system_stack import CONNECTION_NAMES, DRIVER_NODES
 
-    from jamming_interfaces.msg import Connection, GrasperState, LineState
+    from jamming_interfaces.msg import CableState, Connection, GrasperState, LineState
 
     rclpy.init()
     node = rclpy.create_node('two_hosts_watch')
@@ -169,7 +176,13 @@ def watch(seconds: float, out_path: str) -> int:
     node.create_subscription(Header, '/jamming/heartbeat', lambda _m: write('heartbeat', {}),
                              10)
     node.create_subscription(LineState, 'vacuum_regulator/state',
-                             lambda _m: write('vacuum_regulator/state', {}), 10)
+                             lambda m: write('vacuum_regulator/state', {
+                                 'setpoint_pa': m.setpoint_pa, 'measured_pa': m.measured_pa}),
+                             10)
+    node.create_subscription(CableState, 'turnbuckles/cable_states', lambda m: write(
+        'cable_state', {'finger': m.finger, 'axis_state': int(m.axis_state),
+                        'travel_m': m.cable_travel_m, 'target_travel_m': m.target_travel_m}),
+        50)
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
     for name in DRIVER_NODES:
         node.create_subscription(
@@ -212,6 +225,63 @@ def latency(count: int) -> int:
     return 0
 
 
+def stale(setpoint_pa: float, travel_m: float) -> int:
+    """Commands sent straight to the drivers on cue (``send``), kept alive until ``done``."""
+    import threading
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from jamming_interfaces.msg import CableTarget
+    from jamming_interfaces.srv import SetLinePressure
+
+    rclpy.init()
+    node = rclpy.create_node('two_hosts_stale')
+    publisher = node.create_publisher(CableTarget, '/turnbuckles/cable_target', 10)
+    client = node.create_client(SetLinePressure, '/vacuum_regulator/set_pressure')
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(sys.stdin.readline, '')),
+                              daemon=True)
+    reader.start()
+    out: dict[str, Any] = {}
+    t0 = time.monotonic()
+    try:
+        while not (publisher.get_subscription_count() >= 1 and client.service_is_ready()):
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() - t0 > 60.0:
+                print(json.dumps({'ready': False}), flush=True)
+                return 1
+        end = time.monotonic() + 1.0  # the other direction of each match settles too
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        print(json.dumps({'ready': True, 'matched_s': round(time.monotonic() - t0, 2)}),
+              flush=True)
+        future = None
+        while 'done\n' not in lines:
+            executor.spin_once(timeout_sec=0.05)
+            if 'send\n' in lines and future is None:
+                stamp = node.get_clock().now().to_msg()
+                publisher.publish(CableTarget(finger='left', mode=CableTarget.MODE_TRAVEL,
+                                              target_travel_m=travel_m, stamp=stamp))
+                future = client.call_async(SetLinePressure.Request(setpoint_pa=setpoint_pa,
+                                                                   stamp=stamp))
+                out['sent_stamp_s'] = stamp.sec + stamp.nanosec * 1e-9
+                print(json.dumps({'sent': True, 't': time.monotonic()}), flush=True)
+        if future is not None and future.done() and future.exception() is None:
+            response = future.result()
+            out['response'] = {'accepted': response.accepted, 'message': response.message}
+        else:
+            out['response'] = None
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    print(json.dumps(out), flush=True)
+    return 0
+
+
 def main(argv: list[str]) -> int:
     verb = argv[0]
     if verb == 'demo':
@@ -226,6 +296,8 @@ def main(argv: list[str]) -> int:
         return watch(float(argv[1]), argv[2])
     if verb == 'latency':
         return latency(int(argv[1]))
+    if verb == 'stale':
+        return stale(float(argv[1]), float(argv[2]))
     raise SystemExit(f'unknown verb {verb}')
 
 
