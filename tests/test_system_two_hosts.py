@@ -11,7 +11,9 @@ and no route but the pair's /24, so no packet of theirs can reach any other netw
 check that, and read the veth counters to show the traffic went over the pair.
 
 Figures printed: the demo's step times, bytes over the pair, time to safe after the partition,
-time to rediscovery, heartbeat worst gap under a 1 Mbit/s limit.
+time to rediscovery, heartbeat worst gap under a 1 Mbit/s limit; the age at which commands sent
+during a partition arrive and are refused as stale; what a recording across a partition lacks
+and what its recorder counted.
 
 Run: ``pytest tests/test_system_two_hosts.py -m system -s`` (root; about 4 minutes).
 """
@@ -404,3 +406,75 @@ def test_commands_sent_straight_to_the_drivers_during_a_partition_are_refused_as
     assert all(r['axis_state'] != 8 for r in left)  # never armed (8: CLOSED_LOOP_CONTROL)
     assert all(abs(r['travel_m']) < 0.001 and abs(r['target_travel_m'] - STALE_TRAVEL_M) > 0.005
                for r in left)
+
+
+RECORDED = '/vacuum_regulator/state'  # one publisher (the rig's regulator node), 20 Hz polls
+POLL_HZ = 20.0                        # poll_rate_hz of vacuum_regulator in config/rig_sim.yaml
+WRITER_HISTORY = 10                   # the regulator's state publisher: reliable, keep last 10
+
+
+def test_a_recording_across_a_partition_shows_the_gap_and_counts_what_never_arrived(
+        split: Split) -> None:
+    from jamming_control.bag.reader import BagReader
+    from rclpy.serialization import deserialize_message
+
+    from jamming_interfaces.msg import LineState
+
+    # The supervisor's recorder records a rig topic; the link goes down for 6 s. The rig's
+    # writer keeps its last 10 messages and resends them once the link is back; the rest never
+    # arrive. The bag must show the gap and the stop message count the missing ones.
+    recorder = harness.start_executable(
+        'jamming_control', 'recorder',
+        ['--ros-args', '-r', '__node:=gap_recorder', '-p', 'autostart:=true',
+         '-p', f'output_root:={split.base}', '-p', 'bag_name:=gap',
+         '-p', f"topics:=['{RECORDED}']"],
+        split.base / 'logs', name='gap_recorder', env=harness.netns_env(split.supervisor,
+                                                                        split.rig),
+        prefix=split.supervisor.exec_prefix())
+    seen_path = split.base / 'rig-stamps.jsonl'
+    counter = None
+    try:
+        assert harness.wait_until(lambda: f'recording {RECORDED}' in recorder.log(), 30.0,
+                                  interval=0.2), recorder.tail(30)
+        counter = subprocess.Popen(
+            [*split.rig.exec_prefix(), sys.executable, str(CLIENT), 'stamps', RECORDED, '40',
+             str(seen_path)], env=split.env(split.rig), stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT)
+        assert harness.wait_until(lambda: seen_path.exists()
+                                  and len(seen_path.read_text().splitlines()) > 40, 30.0)
+        split.rig.set_link(False)
+        time.sleep(6.0)
+        split.rig.set_link(True)
+        time.sleep(6.0)  # data flows again; the resent history has arrived
+        stop = split.client(split.supervisor, 'trigger', '/gap_recorder/stop')
+    finally:
+        if counter is not None:
+            counter.terminate()
+            counter.wait(timeout=20.0)
+        recorder.stop(timeout=20.0)
+    reader = BagReader(split.base / 'gap')
+    reader.open()
+    try:
+        recorded = list(reader.messages([RECORDED]))
+    finally:
+        reader.close()
+    stamps = [deserialize_message(m.data, LineState).header.stamp for m in recorded]
+    bag_ns = [s.sec * 1_000_000_000 + s.nanosec for s in stamps]
+    published = {json.loads(line)['stamp_ns'] for line in seen_path.read_text().splitlines()}
+    # What the rig published while the bag recorded (seen on the rig side) and the bag lacks.
+    missing = sorted(ns for ns in published - set(bag_ns) if bag_ns[0] <= ns <= bag_ns[-1])
+    match = re.search(re.escape(RECORDED) + r': (\d+)', stop['message'])
+    counted = int(match.group(1)) if match else 0
+    log_gap = max(b.log_time_ns - a.log_time_ns for a, b in itertools.pairwise(recorded)) / 1e9
+    stamp_gap = max(b - a for a, b in itertools.pairwise(sorted(bag_ns))) / 1e9
+    print(f'\nrecording across a 6.0 s partition: {len(recorded)} messages of {RECORDED} in the '
+          f'bag; the rig published {len(missing)} more in that time that never arrived; the '
+          f'recorder counted {counted} ("{stop["message"]}"); the largest gap in the bag: '
+          f'{log_gap:.2f} s by receive time, {stamp_gap:.2f} s by publisher stamp')
+    assert stop['success'], stop
+    assert counted == len(missing), (counted, len(missing))
+    # Independently: 6 s at the 20 Hz poll, less the 10 messages the writer kept and resent.
+    expected = 6.0 * POLL_HZ - WRITER_HISTORY
+    assert abs(counted - expected) <= 0.2 * expected, (counted, expected)
+    assert 5.0 <= log_gap <= 9.0
+    assert stamp_gap >= 6.0 - WRITER_HISTORY / POLL_HZ - 1.0

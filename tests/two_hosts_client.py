@@ -24,6 +24,9 @@ tests/two_hosts_client.py VERB ...``; each verb prints one JSON object on its la
   stamped now, and prints ``{"sent": ...}``; on ``done`` it prints what came back (the call's
   response, if any) and exits. The process stays up in between, so its DDS writers resend what
   the network lost.
+- ``stamps TOPIC SECONDS OUT``: the header stamp (ns) of every ``LineState`` arriving on TOPIC
+  for SECONDS, one JSON line each in OUT (what a publisher on this side sent, seen locally).
+- ``trigger SERVICE``: call a ``std_srvs/Trigger`` service; prints its success and message.
 
 Expectations are not computed here; the test judges what this prints.
 """
@@ -282,6 +285,47 @@ def stale(setpoint_pa: float, travel_m: float) -> int:
     return 0
 
 
+def stamps(topic: str, seconds: float, out_path: str) -> int:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from jamming_interfaces.msg import LineState
+
+    rclpy.init()
+    node = rclpy.create_node('two_hosts_stamps')
+    out = open(out_path, 'w')  # noqa: SIM115  (closed below)
+
+    def write(msg: Any) -> None:
+        out.write(json.dumps({'stamp_ns': msg.header.stamp.sec * 1_000_000_000
+                              + msg.header.stamp.nanosec}) + '\n')
+        out.flush()
+
+    node.create_subscription(LineState, topic, write, 50)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    end = time.monotonic() + seconds
+    try:
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        out.close()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    print(json.dumps({'ok': True}), flush=True)
+    return 0
+
+
+def trigger(service: str) -> int:
+    from jamming_control.cli.ros_client import RosClient
+    from std_srvs.srv import Trigger
+
+    with RosClient('two_hosts_trigger') as ros:
+        response = ros.call(Trigger, service, Trigger.Request(), timeout=30.0)
+    print(json.dumps({'success': response.success, 'message': response.message}), flush=True)
+    return 0
+
+
 def main(argv: list[str]) -> int:
     verb = argv[0]
     if verb == 'demo':
@@ -298,6 +342,10 @@ def main(argv: list[str]) -> int:
         return latency(int(argv[1]))
     if verb == 'stale':
         return stale(float(argv[1]), float(argv[2]))
+    if verb == 'stamps':
+        return stamps(argv[1], float(argv[2]), argv[3])
+    if verb == 'trigger':
+        return trigger(argv[1])
     raise SystemExit(f'unknown verb {verb}')
 
 
