@@ -8,6 +8,12 @@ drivers' limits stay in force, and a refusal stops the run with the refusal's me
 measures from ``valves/state`` (each line's chamber sensor, ``ValveState.chamber_pressure_pa``)
 and ``<regulator>/state`` (the regulator's reading), each sample at its header stamp (the
 valve node's clock when it published the sweep; system time, as the port's own clock).
+A cable point is read from ``turnbuckles/cable_states`` once the drive has settled after its
+move (:mod:`~jamming_control.characterize.settle`: the samples stamped after the move ended,
+over their newest 60 ms, vary by at most 0.01 N and 5 um), as the mean (travel, tension) of
+that window; a drive still not settled after ``max_wait_s`` gives the mean of its newest
+window, with a warning, and one that sends no ``cable_states`` at all after the move stops
+the run (``CharacterizeError`` naming the finger).
 A line whose chamber reading is invalid or older than ``stale_s`` is a lost device: the run
 stops (``CharacterizeError`` naming it).
 
@@ -22,8 +28,10 @@ executor's other threads (a MultiThreadedExecutor is required; the CLI's RosClie
 
 from __future__ import annotations
 
+import math
 import threading
 import time
+from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -38,6 +46,13 @@ from jamming_control.characterize.engine import LineTrace, lines_used, run
 from jamming_control.characterize.errors import CancelledError, CharacterizeError
 from jamming_control.characterize.protocol import default_protocol
 from jamming_control.characterize.report import write_report
+from jamming_control.characterize.settle import (
+    CableSample,
+    SettleSettings,
+    newest_window,
+    settled_reading,
+    window_mean,
+)
 from jamming_control.cli.ros_client import RaceFreeActionClient
 from jamming_control.errors import JammingControlError
 from jamming_control.nodes.driver_base import run_node
@@ -49,7 +64,8 @@ from jamming_interfaces.srv import SetLinePressure, SetValveState
 VALVE_STATES = {'PRESSURIZE': LineState.VALVE_PRESSURIZE, 'HOLD': LineState.VALVE_HOLD,
                 'VENT': LineState.VALVE_VENT}
 ARM_ATTEMPTS = 3  # a move refused for an unconfirmed arm is sent again up to this many times
-CABLE_SETTLE_S = 0.15  # wait after a move before the tension is read
+CABLE_POLL_S = 0.02  # how often a settling cable reading is looked at
+CABLE_HISTORY = 200  # cable_states kept per finger (4 s at the drives' 50 Hz)
 LATENCY_S = 0.1  # longest delivery delay of a reading after its stamp the port allows for
 
 
@@ -66,10 +82,12 @@ class RosRigPort:
     """The rig over ROS (see the module docstring). Construct, then use from one thread."""
 
     def __init__(self, node: Node, rig: RigDescription, stale_s: float | None = None,
-                 valves: str = 'valves', turnbuckles: str = 'turnbuckles') -> None:
+                 valves: str = 'valves', turnbuckles: str = 'turnbuckles',
+                 settle: SettleSettings | None = None) -> None:
         self.node = node
         self.rig = rig
         self.stale_s = rig.watchdog.observation_timeout_s if stale_s is None else stale_s
+        self.settle = settle or SettleSettings()
         group = ReentrantCallbackGroup()
         self._lock = threading.Lock()
         self._samples: dict[str, LineTrace] = {n: LineTrace() for n in rig.lines}
@@ -81,7 +99,8 @@ class RosRigPort:
         for reg in rig.regulators:
             node.create_subscription(LineState, f'{reg}/state', self._on_regulator(reg), 20,
                                      callback_group=MutuallyExclusiveCallbackGroup())
-        self._cable: dict[str, tuple[float, float, float]] = {}  # finger: (t, travel, tension)
+        # finger: its newest cable_states as (header stamp s, travel m, tension N)
+        self._cable: dict[str, deque[CableSample]] = {}
         node.create_subscription(CableState, f'{turnbuckles}/cable_states', self._on_cable, 20,
                                  callback_group=MutuallyExclusiveCallbackGroup())
         self._pressure = node.create_client(SetLinePressure, 'set_line_pressure',
@@ -115,9 +134,13 @@ class RosRigPort:
                         del trace.t[:2000], trace.chamber_pa[:2000], trace.regulator_pa[:2000]
 
     def _on_cable(self, msg: CableState) -> None:
+        stamp = msg.header.stamp
+        t = stamp.sec + 1e-9 * stamp.nanosec if stamp.sec > 0 else time.time()
         with self._lock:
-            self._cable[msg.finger] = (time.monotonic(), float(msg.cable_travel_m),
-                                       float(msg.cable_tension_n))
+            hist = self._cable.setdefault(msg.finger, deque(maxlen=CABLE_HISTORY))
+            if hist and t <= hist[-1][0]:
+                return  # out of order or repeated: the history stays in stamp order
+            hist.append((t, float(msg.cable_travel_m), float(msg.cable_tension_n)))
 
     def now(self) -> float:
         """System clock (s), the clock of the drivers' header stamps."""
@@ -193,7 +216,7 @@ class RosRigPort:
                                         'rejected')
             result = _wait(handle.get_result_async(), 30.0, 'turnbuckles/move_cable').result
             if result.success:
-                return self._settled_cable(finger, result)
+                return self._settled_cable(finger)
             if 'no heartbeat confirming' not in result.message or attempt == ARM_ATTEMPTS:
                 break
             # The drive did not confirm closed loop in time (a loaded host delays heartbeats):
@@ -203,18 +226,41 @@ class RosRigPort:
         raise CharacterizeError(f'move_cable {finger} to {travel_m * 1e3:.2f} mm failed: '
                                 f'{result.message}')
 
-    def _settled_cable(self, finger: str, result: Any) -> tuple[float, float]:
-        """Travel and tension ``CABLE_SETTLE_S`` after the move ended, from ``cable_states``.
+    def _settled_cable(self, finger: str) -> tuple[float, float]:
+        """(travel, tension) of ``finger`` once its drive settled after the move that just ended.
 
-        The drive's torque estimate lags the position reaching its target.
+        Only samples stamped after the newest one received when the move's result came are
+        used (that one was published before the move ended). Blocks up to
+        ``settle.max_wait_s``.
+
+        :raises CharacterizeError: no ``cable_states`` of ``finger`` after the move.
         """
-        done = time.monotonic()
-        time.sleep(CABLE_SETTLE_S)
+        settle = self.settle
         with self._lock:
-            latest = self._cable.get(finger)
-        if latest is None or latest[0] < done:
-            return float(result.cable_travel_m), float(result.cable_tension_n)
-        return latest[1], latest[2]
+            hist = self._cable.get(finger)
+            after = hist[-1][0] if hist else -math.inf
+        deadline = time.monotonic() + settle.max_wait_s
+        while True:
+            time.sleep(CABLE_POLL_S)
+            with self._lock:
+                samples = [s for s in self._cable.get(finger, ()) if s[0] > after]
+            reading = settled_reading(samples, settle)
+            if reading is not None:
+                return reading
+            if time.monotonic() < deadline:
+                continue
+            if not samples:
+                raise CharacterizeError(f'finger {finger}: no cable_states within '
+                                        f'{settle.max_wait_s:g} s after its move (turnbuckle '
+                                        'node or drive lost); the run stops')
+            window = newest_window(samples, settle.window_s) or samples[-1:]
+            travel, tension = window_mean(window)
+            spread = max(s[2] for s in window) - min(s[2] for s in window)
+            self.node.get_logger().warning(
+                f'finger {finger}: cable reading not settled within {settle.max_wait_s:g} s '
+                f'(tension spread {spread:.3f} N over the newest {len(window)} samples, '
+                f'tolerance {settle.tension_tol_n:g} N); their mean is used')
+            return travel, tension
 
     def make_safe(self, lines: Sequence[str], fingers: Sequence[str]) -> None:
         """The mode manager's ``release`` (cables home, lines vented); never raises.
