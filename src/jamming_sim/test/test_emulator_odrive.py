@@ -169,3 +169,108 @@ def test_set_pos_gain_and_set_vel_gains_change_the_loop() -> None:
     axis = emu.axis(0)
     assert (axis.pos_gain, axis.vel_gain, axis.vel_integrator_gain) == pytest.approx(
         (30.0, 0.05, 0.1))
+
+
+def stepped_one_at_a_time(axis: AxisSim, now: float) -> None:
+    """The axis's steps without any shortcut: 1 ms each, the remainder last."""
+    assert axis._last_t is not None
+    remaining, axis._last_t = now - axis._last_t, now
+    while remaining > 1e-9:
+        dt = min(remaining, 0.001)
+        remaining -= dt
+        axis._substep(now, dt)
+
+
+def test_skipping_the_steps_of_an_axis_at_rest_changes_no_bit_of_its_trajectory() -> None:
+    # A disarmed axis coasting from 1 rev/s to a stop against its damping, advanced in calls
+    # of up to 30 s: once it has come to rest bit for bit the steps are skipped, and the floats
+    # are those of taking every step.
+    calls = [0.0123, 2.5, 7.25, 30.0, 30.0004, 60.0]
+    states = []
+    load_calls = []
+    for shortcut in (True, False):
+        axis = AxisSim(node_id=0, damping_nm_per_rev_s=0.1, vel=1.0)
+        emu = ODriveEmulator([axis])
+        asked = [0]
+
+        def load(now: float, pos: float, vel: float, asked: list[int] = asked) -> float:
+            asked[0] += 1
+            return 0.0
+
+        emu.set_load_torque(0, load)
+        emu.advance(0.0)
+        trace = []
+        for t in calls:
+            if shortcut:
+                emu.advance(t)
+            else:
+                stepped_one_at_a_time(axis, t)
+            trace.append(struct.pack('<5d', axis.pos, axis.vel, axis.vel_integrator_torque,
+                                     axis.torque, axis.torque_target))
+        states.append(trace)
+        load_calls.append(asked[0])
+    assert states[0] == states[1]
+    assert load_calls[1] == 60_000 + 2  # every millisecond, and two remainders
+    assert load_calls[0] < 35_000  # the part at rest was skipped
+    # coasting in 1 ms semi-implicit Euler steps: vel shrinks by (1 - a) a step, a = dt / tau,
+    # tau = 2 pi J / damping, so it travels v0 (1 - a) dt / a in all (v0 tau = 18.8 mm exact)
+    a = 0.001 / (2 * math.pi * 3e-4 / 0.1)
+    assert axis.pos == pytest.approx(1.0 * (1 - a) * 0.001 / a, rel=1e-3)
+    assert 0.0 < axis.vel < 1e-300  # the last step no longer moves it (its smallest float)
+
+
+def test_a_closed_loop_hold_is_stepped_in_full() -> None:
+    # Holding against a load in closed loop the axis settles into a float-level limit cycle
+    # (vel jitters around 1e-14 rev/s, torque in its last bit): never the same bits twice, so
+    # nothing is skipped and nothing is approximated.
+    axis = AxisSim(node_id=0)
+    emu = ODriveEmulator([axis])
+    asked = [0]
+
+    def load(now: float, pos: float, vel: float) -> float:
+        asked[0] += 1
+        return 0.02
+
+    emu.set_load_torque(0, load)
+    emu.advance(0.0)
+    send(emu, 0x007, struct.pack('<I', 8), 0.0)
+    send(emu, 0x00C, struct.pack('<fhh', 0.5, 0, 0), 0.0)
+    emu.advance(20.0)
+    assert asked[0] == 20_000
+    assert axis.vel_integrator_torque == pytest.approx(0.02, rel=1e-6)  # held by the integrator
+    assert axis.pos == pytest.approx(0.5, abs=1e-9)  # at its target
+
+
+def test_time_never_runs_backwards_for_an_axis() -> None:
+    # Two threads (the CAN server, the rig's physics) advance the same axis: an earlier time
+    # than the last must not integrate the same interval twice.
+    emu = ODriveEmulator([AxisSim(node_id=0, damping_nm_per_rev_s=0.0)])
+    emu.set_load_torque(0, lambda now, pos, vel: -0.01)  # pushes it forward at 0.01 N m
+    emu.advance(0.0)
+    emu.advance(0.1)
+    emu.advance(0.05)
+    emu.advance(0.2)
+    # constant acceleration a = 0.01 / (3e-4 2 pi) rev/s^2 for 0.2 s
+    assert emu.axis(0).vel == pytest.approx(0.01 / (3e-4 * 2 * math.pi) * 0.2, rel=1e-9)
+
+
+def test_the_next_cyclic_frame_is_due_at_the_encoder_and_heartbeat_periods() -> None:
+    emu = ODriveEmulator([0, AxisSim(node_id=1, encoder_period_s=0.0, heartbeat_period_s=0.25)])
+    assert emu.next_cyclic_s() == -math.inf  # not started: due at once
+    emu.tick(1.0)
+    assert emu.next_cyclic_s() == pytest.approx(1.01)  # node 0's encoder estimates
+    emu.drop_node(0)
+    assert emu.next_cyclic_s() == pytest.approx(1.25)  # node 1's heartbeat only
+    emu.drop_node(1)
+    assert emu.next_cyclic_s() == math.inf  # nobody sends anything
+
+
+def test_a_node_coming_back_wakes_the_server_that_sleeps_until_the_next_frame() -> None:
+    emu = ODriveEmulator([0])
+    woken: list[int] = []
+    emu.set_waker(lambda: woken.append(1))
+    emu.tick(0.0)
+    emu.drop_node(0)
+    emu.drop_node(0, dropped=False)
+    assert woken == [1, 1]
+    assert emu.next_cyclic_s() == -math.inf  # it starts its schedule at the next tick

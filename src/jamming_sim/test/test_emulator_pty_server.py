@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from pathlib import Path
@@ -101,3 +102,46 @@ def test_a_client_that_stops_reading_loses_whole_lines_never_part_of_one() -> No
     # what arrived is in order, the gaps are whole lines
     numbers = [int(line[5:], 16) for line in lines]
     assert numbers == sorted(numbers)
+
+
+class Scheduled:
+    """A device that emits ``b'due\\r'`` once, at a time it announces (``next_due``)."""
+
+    def __init__(self, due: float) -> None:
+        self.due = due
+        self.ticks: list[float] = []
+
+    def receive(self, data: bytes, now: float) -> bytes:
+        return b'ok\r'
+
+    def tick(self, now: float) -> bytes:
+        self.ticks.append(now)
+        if now >= self.due:
+            self.due = math.inf
+            return b'due\r'
+        return b''
+
+    def next_due(self) -> float:
+        return self.due
+
+    def set_waker(self, waker: object) -> None:
+        pass
+
+    def reset_link(self) -> None:
+        pass
+
+
+def test_a_scheduled_device_is_ticked_when_it_is_due_and_not_in_between() -> None:
+    device = Scheduled(time.monotonic() + 0.3)
+    with PtyServer(device, tick_s=0.001) as server, serial.Serial(
+            server.path, timeout=1.0) as port:
+        start = time.monotonic()
+        assert port.read_until(b'\r') == b'due\r'
+        late = time.monotonic() - start
+        port.write(b'x\r')
+        assert port.read_until(b'\r') == b'ok\r'
+        time.sleep(0.2)
+    assert 0.25 <= late < 0.6
+    # a plain device would have been ticked every 1 ms (about 500 times); this one when due,
+    # and at most once after each input
+    assert 1 <= len(device.ticks) <= 3

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 import time
 
@@ -179,3 +180,20 @@ def test_host_frames_after_a_late_tick_do_not_crowd_out_what_the_drives_sent_bef
     assert len([line for line in lines if line.startswith(b't01C8')]) == 40
     assert len(lines) == 40 + 40 + sum(  # acks, answers, every cyclic frame
         drives.sent_count(n, cmd) for n in (0, 1) for cmd in (0x01, 0x09))
+
+
+def test_answers_that_leave_the_wire_within_a_millisecond_reach_the_host_together() -> None:
+    # Two Get_Torques RTRs at t = 0 on a 250 kbit/s bus (hand-derived: an RTR is 51 bits =
+    # 204 us, an 8-byte answer 123 bits = 492 us): RTR 0-204, answer 204-696, RTR 696-900,
+    # answer 900-1392 us. The adapter's thread wakes once, when the second answer is through.
+    quiet = [AxisSim(node_id=n, heartbeat_period_s=0.0, encoder_period_s=0.0) for n in (0, 1)]
+    adapter = SlcanAdapter(ODriveEmulator(quiet))
+    adapter.receive(b'S5\rO\r', 0.0)
+    assert adapter.next_due() == math.inf  # nothing cyclic, nothing waiting
+    assert adapter.receive(b'r01C0\rr03C0\r', 0.0) == b'z\rz\r'
+    assert adapter.next_due() == pytest.approx(1392e-6, abs=1e-9)
+    # ticked earlier (a server woken by input) it hands over what is through; the rest follows
+    assert adapter.tick(1391e-6).count(b'\r') == 1
+    assert adapter.next_due() == pytest.approx(1392e-6, abs=1e-9)
+    assert adapter.tick(1392e-6).count(b'\r') == 1
+    assert adapter.next_due() == math.inf

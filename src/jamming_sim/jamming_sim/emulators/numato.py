@@ -23,6 +23,7 @@ server thread.
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Callable
 
@@ -113,6 +114,13 @@ class NumatoEmulator:
     def tick(self, now: float) -> bytes:
         """Return nothing: the module never talks unasked."""
         return b''
+
+    def next_due(self) -> float:
+        """Never: the module never talks unasked, so its server needs no ticks."""
+        return math.inf
+
+    def set_waker(self, waker: Callable[[], None] | None) -> None:
+        """Unused: nothing changes the schedule (there is none)."""
 
     def receive(self, data: bytes, now: float) -> bytes:
         """Echo ``data``; answer each completed line."""

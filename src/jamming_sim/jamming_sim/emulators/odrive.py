@@ -89,6 +89,12 @@ LoadTorque = Callable[[float, float, float], float]  # (now, pos_rev, vel_rev_s)
 Frame = tuple[int, bytes]
 
 
+def _same_bits(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+    """Whether two tuples of floats are equal bit for bit (0.0 and -0.0 differ, NaN never)."""
+    return a == b and all(math.copysign(1.0, x) == math.copysign(1.0, y)
+                          for x, y in zip(a, b, strict=True))
+
+
 @dataclass
 class AxisSim:
     """One emulated axis. Units: rev, rev/s, N m, A, s."""
@@ -143,16 +149,42 @@ class AxisSim:
         return self.torque_constant_nm_per_a * self.current_limit
 
     def step(self, now: float) -> None:
-        """Integrate the dynamics up to ``now`` in steps of at most 1 ms."""
-        if self._last_t is None:
+        """Integrate the dynamics up to ``now`` in steps of at most 1 ms (the remainder last).
+
+        A ``now`` at or before the last one integrates nothing (time never runs backwards, so
+        two threads advancing the axis cannot integrate an interval twice). Every step is
+        :meth:`_substep`, a function of the state (``pos``, ``vel``, ``vel_integrator_torque``,
+        ``torque``, ``torque_target``), the parameters, ``dt`` and the load hook's answer, which
+        is asked with this call's ``now`` and the state. So once a full 1 ms step leaves that
+        state unchanged bit for bit (an axis at rest: IDLE and still, or holding in closed loop
+        at its fixed point), every further full step of this call would too, and they are
+        skipped: the result is identical, not approximated. This assumes the hook answers the
+        same for the same arguments within one call, as the rig's does (it reads the rig's
+        state, which nothing on this thread changes).
+        """
+        last = self._last_t
+        if last is None:
             self._last_t = now
             return
-        remaining = now - self._last_t
+        if now <= last:
+            return
+        remaining = now - last
         self._last_t = now
         while remaining > 1e-9:
             dt = min(remaining, 0.001)
             remaining -= dt
+            if dt != 0.001:
+                self._substep(now, dt)
+                continue
+            before = (self.pos, self.vel, self.vel_integrator_torque, self.torque,
+                      self.torque_target)
             self._substep(now, dt)
+            if _same_bits(before, (self.pos, self.vel, self.vel_integrator_torque,
+                                   self.torque, self.torque_target)):
+                # a fixed point: the remaining full steps change nothing; keep the same
+                # sequence of remainders so the last (partial) step is the one computed
+                while remaining > 1e-9 and min(remaining, 0.001) == 0.001:
+                    remaining -= 0.001
 
     def _substep(self, now: float, dt: float) -> None:
         limit = self.torque_limit
@@ -248,6 +280,7 @@ class ODriveEmulator:
         self.log: list[tuple[int, int]] = []
         #: ``(node_id, cmd)`` of every request (RTR or empty data frame) an axis received.
         self.requests: list[tuple[int, int]] = []
+        self._waker: Callable[[], None] | None = None
 
     def axis(self, node_id: int) -> AxisSim:
         """Return the axis with ``node_id``. :raises EmulatorError: no such node."""
@@ -256,6 +289,49 @@ class ODriveEmulator:
         except KeyError:
             raise EmulatorError(f'odrive emulator has no node {node_id}') from None
 
+    # ------------------------------------------------------------------ scheduling
+    def set_waker(self, waker: Callable[[], None] | None) -> None:
+        """Install ``waker``, called (from any thread) when the cyclic schedule changes.
+
+        That is when :meth:`next_cyclic_s` may have moved earlier for a reason other than
+        :meth:`tick` or :meth:`handle` (a node dropped or back), so a server sleeping until the
+        old due time wakes up and asks again.
+        """
+        self._waker = waker
+
+    def next_cyclic_s(self) -> float:
+        """The time (``tick``'s clock) at which the next cyclic frame is due.
+
+        The earliest heartbeat or encoder estimate of an axis on the bus; ``-inf`` when an axis
+        has not started its schedule (the next :meth:`tick` starts it and sends its first
+        frames); ``inf`` when no axis sends anything cyclically. A server that calls
+        :meth:`tick` at this time sends the frames a server ticking on a fixed grid sends, each
+        when it is due rather than at the next grid point, and sleeps in between: this is how
+        the firmware's CAN thread waits too (fw-v0.5.6 ``odrive_can.cpp``
+        ``can_server_thread``: ``osSemaphoreWait(sem_can, next_service_time)``, the time
+        ``CANSimple::service_stack`` returns until the next cyclic message, or until a frame
+        arrives).
+        """
+        due = math.inf
+        with self._lock:
+            for axis in self.axes.values():
+                if axis.dropped:
+                    continue
+                for period, nxt in ((axis.heartbeat_period_s, axis._next_hb),
+                                    (axis.encoder_period_s, axis._next_enc)):
+                    if period > 0:
+                        due = min(due, -math.inf if nxt is None else nxt)
+        return due
+
+    def advance(self, now: float) -> None:
+        """Run every axis's dynamics up to ``now`` without sending anything.
+
+        A reader of ``pos`` between events (the rig's physics) then sees the axis at ``now``.
+        """
+        with self._lock:
+            for axis in self.axes.values():
+                axis.step(now)
+
     # ------------------------------------------------------------------ faults / hooks
     def drop_node(self, node_id: int, dropped: bool = True) -> None:
         """Make a node vanish from the bus (no frames in or out) or come back."""
@@ -263,6 +339,9 @@ class ODriveEmulator:
             axis = self.axis(node_id)
             axis.dropped = dropped
             axis._next_hb = axis._next_enc = None
+        waker = self._waker
+        if waker is not None:
+            waker()
 
     def raise_axis_error(self, node_id: int, bits: int) -> None:
         """Set error bits on an axis; it disarms (IDLE) like a real fault."""

@@ -6,12 +6,16 @@ on its own from :meth:`ByteDevice.tick`, is written back. With ``baud`` set, bot
 paced like a UART (10 bits per byte, 8N1): a pty itself has no line rate, so without pacing an
 emulated 19200-baud device would answer impossibly fast.
 
-Output is written in whole pieces (a piece is a CR-terminated line, or one injected chunk): a
-piece the pty took in part is finished before anything else, and when the client does not read
-the server keeps at most ``backlog_bytes`` (4 KiB, about 0.8 s of two ODrives' CAN traffic:
-older data would only be stale) waiting and then drops whole pieces, oldest first,
-counting them in ``pieces_dropped`` / ``bytes_dropped``. It never blocks its thread on a full
-pty, and it never cuts a line.
+The thread sleeps until input arrives, paced bytes are due, or the device's next tick: every
+``tick_s`` for a plain :class:`ByteDevice`, or when a :class:`ScheduledDevice` says
+(``next_due``), so a device that emits nothing on its own costs no wake-ups.
+
+Output is written in whole pieces (a piece is a CR-terminated line, or one injected chunk),
+everything due in one write: a piece the pty took in part is finished before anything else,
+and when the client does not read the server keeps at most ``backlog_bytes`` (4 KiB, about
+0.8 s of two ODrives' CAN traffic: older data would only be stale) waiting and then drops whole
+pieces, oldest first, counting them in ``pieces_dropped`` / ``bytes_dropped``. It never blocks
+its thread on a full pty, and it never cuts a line.
 
 Faults: :meth:`unplug` closes the pty (clients see EIO/EOF) and removes the symlink;
 :meth:`replug` makes a new pty under the same symlink; :meth:`set_silent` makes the device
@@ -25,6 +29,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import math
 import os
 import select
 import termios
@@ -32,6 +37,7 @@ import threading
 import time
 import tty
 from collections import deque
+from collections.abc import Callable
 from typing import Protocol
 
 from jamming_sim.errors import EmulatorError
@@ -53,13 +59,34 @@ class ByteDevice(Protocol):
         ...
 
 
+class ScheduledDevice(ByteDevice, Protocol):
+    """A device that says when it next emits on its own; its server then sleeps until then.
+
+    ``next_due()`` returns the earliest time (monotonic s) at which :meth:`ByteDevice.tick`
+    has something to do: ``math.inf`` for never (until bytes arrive), a past time (or
+    ``-inf``) for now. Asked before every wait and after every delivery of input. Its
+    ``set_waker(fn)`` is given the server's wake-up: the device calls ``fn()`` from any
+    thread when its due time moves earlier for any other reason.
+    """
+
+    def next_due(self) -> float:
+        """When :meth:`ByteDevice.tick` next has something to do (monotonic s)."""
+        ...
+
+    def set_waker(self, waker: Callable[[], None] | None) -> None:
+        """Install the server's wake-up (``None`` removes it)."""
+        ...
+
+
 class PtyServer:
     """Serve ``device`` on a pty.
 
     :param device: the emulator.
     :param link: optional symlink path pointing at the slave device (replaced if it exists).
     :param baud: pace both directions at this line rate (8N1), or ``None`` for no pacing.
-    :param tick_s: how often :meth:`ByteDevice.tick` runs (s).
+    :param tick_s: how often :meth:`ByteDevice.tick` runs (s), for a device without
+        ``next_due``; a :class:`ScheduledDevice` is ticked when it says it is due instead, and
+        the thread sleeps until then (or until input, a fault call or :meth:`stop`).
     :raises EmulatorError: bad parameters; :meth:`start` raises it when no pty can be made.
     """
 
@@ -129,6 +156,9 @@ class PtyServer:
                 return self
             self._wake_r, self._wake_w = os.pipe()
             self._open_pty()
+            set_waker = getattr(self.device, 'set_waker', None)
+            if set_waker is not None:
+                set_waker(self._wake)
             self._stop.clear()
             self._thread = threading.Thread(target=self._run, name=f'{self.name}-pty', daemon=True)
             self._thread.start()
@@ -141,6 +171,9 @@ class PtyServer:
         self._wake()
         if thread is not None:
             thread.join(timeout=2.0)
+        set_waker = getattr(self.device, 'set_waker', None)
+        if set_waker is not None and thread is not None:
+            set_waker(None)
         with self._lock:
             self._thread = None
             self._close_pty()
@@ -253,21 +286,26 @@ class PtyServer:
             self._tx.append((done, piece))
 
     def _run(self) -> None:
+        next_due = getattr(self.device, 'next_due', None)
         next_tick = time.monotonic()
         while not self._stop.is_set():
             with self._lock:
                 master = self._master
+                if next_due is not None:
+                    # event-driven: the device says when it next has something to do
+                    next_tick = next_due() if master is not None else math.inf
                 now = time.monotonic()
                 deadline = next_tick
                 if self._rx:
                     deadline = min(deadline, self._rx[0][0])
                 if self._tx:
                     deadline = min(deadline, self._tx[0][0])
-            timeout = max(0.0, deadline - now)
+            timeout = None if deadline == math.inf else max(0.0, deadline - now)
             fds = [self._wake_r] + ([master] if master is not None else [])
             writing = [master] if master is not None and (self._partial or self._out) else []
             if writing:
-                timeout = min(timeout, 0.005)  # a full pty: try again soon, never block on it
+                # a full pty: try again soon, never block on it
+                timeout = 0.005 if timeout is None else min(timeout, 0.005)
             try:
                 readable, _, _ = select.select(fds, writing, [], timeout)
             except (OSError, ValueError):
@@ -278,14 +316,17 @@ class PtyServer:
             with self._lock:
                 now = time.monotonic()
                 self._step_locked(now, master is not None and master in readable)
+                if next_due is not None and self._master is not None:
+                    next_tick = next_due()  # receiving may have given the device work
                 if now >= next_tick:
                     if self._master is not None and not self._silent:
                         self._queue_tx(self.device.tick(now), now)
                     elif self._master is not None:
                         self.device.tick(now)
-                    next_tick += self.tick_s
-                    if next_tick < now - 0.1:
-                        next_tick = now  # fell far behind (machine busy): do not burst
+                    if next_due is None:
+                        next_tick += self.tick_s
+                        if next_tick < now - 0.1:
+                            next_tick = now  # fell far behind (machine busy): do not burst
                 self._flush_locked(time.monotonic())
 
     def _step_locked(self, now: float, readable: bool) -> None:
@@ -324,18 +365,29 @@ class PtyServer:
         while self._tx and self._tx[0][0] <= now:
             self._enqueue(self._tx.popleft()[1])
         while self._partial or self._out:
-            if not self._partial:
-                self._partial = self._out.popleft()
-                self._out_bytes -= len(self._partial)
+            # Everything due goes out in one write (one wake-up of the client, as bytes that
+            # arrive together on a real link); the accounting below stays per piece.
+            data = self._partial + b''.join(self._out) if self._out else self._partial
             try:
-                n = os.write(master, self._partial)
+                n = os.write(master, data)
             except BlockingIOError:
                 return  # the client is not reading: keep the rest for the next round
             except OSError:
                 self._drop_output()
                 return
             self.bytes_out += n
-            self._partial = self._partial[n:]
+            if n < len(self._partial):
+                self._partial = self._partial[n:]
+                continue
+            n -= len(self._partial)
+            self._partial = b''
+            while self._out and n >= len(self._out[0]):
+                n -= len(self._out[0])
+                self._out_bytes -= len(self._out.popleft())
+            if n:  # the pty took part of a piece: the rest is written before anything else
+                piece = self._out.popleft()
+                self._out_bytes -= len(piece)
+                self._partial = piece[n:]
 
     def _enqueue(self, piece: bytes) -> None:
         """Queue a whole piece; beyond the backlog drop whole pieces, oldest first."""

@@ -28,8 +28,10 @@ The bus is physical:
 
 from __future__ import annotations
 
+import math
 import threading
 from collections import deque
+from collections.abc import Callable
 
 from jamming_sim.emulators.odrive import Frame, ODriveEmulator
 
@@ -79,14 +81,20 @@ class SlcanAdapter:
     :param acknowledge: answer ``z``/``Z`` to transmitted frames (Lawicel) or nothing (CANable).
     :param bus_bitrate: the bitrate the drives are configured for, bit/s.
     :param queue_limit: frames the drives may have waiting for the bus before they skip one.
+    :param batch_s: frames that finish on the wire within this time (s) of the first one
+        waiting are handed to the host together, when the last of them is through
+        (:meth:`next_due`): a frame reaches the host at most ``batch_s`` after it left the
+        wire, never before.
     """
 
     def __init__(self, bus_device: ODriveEmulator, *, acknowledge: bool = True,
-                 bus_bitrate: int = 250_000, queue_limit: int = 64) -> None:
+                 bus_bitrate: int = 250_000, queue_limit: int = 64,
+                 batch_s: float = 0.001) -> None:
         self.bus_device = bus_device
         self.acknowledge = acknowledge
         self.bus_bitrate = bus_bitrate
         self.queue_limit = queue_limit
+        self.batch_s = batch_s
         self._lock = threading.Lock()
         self._buf = bytearray()
         self._pending: deque[tuple[float, Frame]] = deque()  # (time the frame is on the wire)
@@ -115,6 +123,38 @@ class SlcanAdapter:
         with self._lock:
             self._buf.clear()
             self.is_open = False
+
+    def set_waker(self, waker: Callable[[], None] | None) -> None:
+        """Pass ``waker`` to the drives (:meth:`ODriveEmulator.set_waker`).
+
+        A server sleeping until :meth:`next_due` is then woken when a drive's schedule changes.
+        """
+        self.bus_device.set_waker(waker)
+
+    def next_due(self) -> float:
+        """When :meth:`tick` next has something to do (``tick``'s clock).
+
+        That is when a drive's next cyclic frame is due, or frames waiting for the bus are
+        through it.
+
+        For waiting frames this is the end of the last one that finishes within ``batch_s`` of
+        the first (they are handed over together); ``-inf`` when frames are through already.
+        Between these times :meth:`tick` returns nothing and changes nothing a host can see,
+        except that it advances the drives (:meth:`ODriveEmulator.advance` does that alone).
+        """
+        due = self.bus_device.next_cyclic_s()
+        with self._lock:
+            if self._ready:
+                return -math.inf
+            if self._pending:
+                limit = self._pending[0][0] + self.batch_s
+                last = self._pending[0][0]
+                for end, _frame in self._pending:
+                    if end > limit:
+                        break
+                    last = end
+                due = min(due, last)
+        return due
 
     def tick(self, now: float) -> bytes:
         """Bus traffic that finished on the wire by ``now`` as SLCAN lines (none while closed)."""

@@ -28,10 +28,11 @@ Wiring (the emulators run on their server threads in wall-clock time; the physic
   chamber pressure on ``adc_channel`` through the ratiometric transfer function of the real
   sensor, ``counts = round(1023 (0.1 + 0.8 (p - p_min) / (p_max - p_min)))``, clipped to the
   ADC's 0..1023 (written here independently of the driver's inverse);
-* ODrive -> cable: :meth:`sync` turns each axis position into cable travel
-  (:meth:`Rig.set_cable_travel`); the axis's ``set_load_torque`` hook returns the cable tension
-  as load torque (:meth:`FingerBody.load_torque`, from an immutable law snapshot), plus a stall
-  torque and torque noise when those faults are active.
+* ODrive -> cable: :meth:`sync` runs the axes up to the present (the CAN emulator's thread
+  sleeps between frames and cyclic messages, see :class:`PtyServer`) and turns each axis
+  position into cable travel (:meth:`Rig.set_cable_travel`); the axis's ``set_load_torque``
+  hook returns the cable tension as load torque (:meth:`FingerBody.load_torque`, from an
+  immutable law snapshot), plus a stall torque and torque noise when those faults are active.
 
 Thread-safety: :meth:`sync` runs on the stepping thread; the hooks only read floats and
 immutable snapshots. :meth:`start` / :meth:`stop` are idempotent; :meth:`stop` removes every
@@ -41,6 +42,7 @@ symlink.
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -143,8 +145,10 @@ class DeviceBridge:
         # The drives run at the description's bitrate: a host opening the adapter at another
         # one hears nothing, as on the rig.
         self.slcan = SlcanAdapter(self.odrive, bus_bitrate=d.can.bitrate)
+        # Event-driven: the adapter's next_due (a cyclic frame due, or frames through the
+        # bus) says when its thread wakes; tick_s is unused for it.
         self.servers['can'] = PtyServer(self.slcan, link=self._path(d.can.channel),
-                                        tick_s=0.002, name='can')
+                                        name='can')
 
     # ------------------------------------------------------------------ paths
     def _path(self, port: str) -> str:
@@ -234,6 +238,8 @@ class DeviceBridge:
             rig.command_regulator(name, st.setpoint_gauge_pa, hold=bool(st.hold))
         if self.numato is not None:
             rig.command_relays(self.numato.relay_mask)
+        if self.odrive is not None:
+            self.odrive.advance(time.monotonic())  # the emulators' clock (their server threads)
         for f in rig.fingers:
             axis = self._axes[f.name]
             rig.set_cable_travel(f.name, f.travel_from_motor(axis.pos))
