@@ -414,6 +414,34 @@ def test_a_nodes_parameters_follow_its_parameter_events_once_read_without_the_br
             time.sleep(0.2)
 
 
+def test_the_bridge_makes_no_parameter_clients_for_a_node_that_offers_no_parameter_services(
+        ros_run: Any, side: Side, ros_context: Any) -> None:
+    from rclpy.node import Node
+
+    side.node.declare_parameter('gain', 2.5)
+    mute = Node(f'bridge_test_mute_{os.getpid()}', context=ros_context,
+                start_parameter_services=False)
+    try:
+        name = f'/{side.node.get_name()}.gain'
+        _, url = start_bridge(ros_run)
+        with FoxgloveClient(url) as client:
+            deadline = time.monotonic() + 20.0
+            while name not in {p['name'] for p in client.get_parameters([name])['parameters']}:
+                assert time.monotonic() < deadline, f'{name} never readable through the bridge'
+                time.sleep(0.3)
+            # The graph was read with both nodes in it; five more refreshes (0.2 s apart)
+            # would have made clients for the mute node, which could never answer them.
+            time.sleep(1.0)
+            assert mute.get_fully_qualified_name() in {
+                f'{ns.rstrip("/")}/{n}' for n, ns in side.node.get_node_names_and_namespaces()}
+            clients = {n for n, _t in side.node.get_client_names_and_types_by_node(
+                BRIDGE_NODE, '/')}
+            mute_name = mute.get_fully_qualified_name()
+            assert not {f'{mute_name}/list_parameters', f'{mute_name}/get_parameters'} & clients
+    finally:
+        mute.destroy_node()
+
+
 def test_a_parameter_write_on_the_allow_list_sets_the_node_parameter(
         ros_run: Any, side: Side) -> None:
     side.node.declare_parameter('gain', 2.5)

@@ -319,8 +319,9 @@ class FoxgloveBridgeNode(Node):
             self._remove_topic(name)
         for name, type_name in change.added.items():
             self._add_topic(name, type_name)
-        self._refresh_services()
-        self._refresh_parameter_nodes()
+        services = dict(self.get_service_names_and_types())
+        self._refresh_services(services)
+        self._refresh_parameter_nodes(services)
         if self._graph_subscribers:
             self._publish_graph()
 
@@ -362,8 +363,10 @@ class FoxgloveBridgeNode(Node):
             offered = [info.qos_profile for info in self.get_publishers_info_by_topic(name)]
             # The channel's log is the subscription's callback: the CDR bytes go to the
             # Foxglove server untouched, stamped with the time it gets them (the receive time).
+            # The SDK's own (Rust) BaseChannel.log, not foxglove.Channel.log: that one is a
+            # Python frame per message checking the encoding before it calls this one.
             self._forwarder.subscribe(name, topic.msg_type, subscription_qos(offered, 10),
-                                      topic.channel.log)
+                                      topic.channel.base.log)
             topic.subscribed = True
 
     def client_unsubscribed(self, client_id: int, name: str) -> None:
@@ -377,8 +380,9 @@ class FoxgloveBridgeNode(Node):
             topic.subscribed = False
 
     # ---------------------------------------------------------------- services
-    def _refresh_services(self) -> None:
-        wanted = {name: types[0] for name, types in self.get_service_names_and_types()
+    def _refresh_services(self, services: dict[str, list[str]]) -> None:
+        """Expose the wanted ones of ``services`` (the graph's {name: types}) and actions."""
+        wanted = {name: types[0] for name, types in services.items()
                   if len(types) == 1 and self.policy.wants_service(name)}
         wanted.update({name: types[0] for name, types in get_action_names_and_types(self)
                        if len(types) == 1 and self.policy.wants_action(name)
@@ -475,7 +479,13 @@ class FoxgloveBridgeNode(Node):
         return handle
 
     # ---------------------------------------------------------------- parameters
-    def _refresh_parameter_nodes(self) -> None:
+    def _refresh_parameter_nodes(self, services: dict[str, list[str]]) -> None:
+        """Fetch the parameters of every node new in the graph that offers them.
+
+        Clients are made only for a node whose ``list_parameters`` and ``get_parameters``
+        ``services`` (the graph's {name: types}) are there: a node without parameter services
+        would keep its two clients in every executor wake-up's wait set, never answered.
+        """
         nodes = {f'{ns.rstrip("/")}/{name}' for name, ns in self.get_node_names_and_namespaces()
                  if not name.startswith('_')}
         for gone in set(self._parameter_clients) - nodes:
@@ -502,6 +512,9 @@ class FoxgloveBridgeNode(Node):
         if forwarder is not None:
             nodes.discard(forwarder.get_fully_qualified_name())  # no parameters
         for node in sorted(nodes - set(self._parameter_clients)):
+            if not (f'{node}/list_parameters' in services
+                    and f'{node}/get_parameters' in services):
+                continue  # not (yet) offered: looked at again on the next refresh
             self._parameter_clients[node] = _ParameterFetch(
                 self.create_client(ListParameters, f'{node}/list_parameters'),
                 self.create_client(GetParameters, f'{node}/get_parameters'))
