@@ -104,3 +104,41 @@ def test_reads_return_what_pyserial_returns_for_the_same_bytes(chunks: list[byte
             os.close(master)
             os.close(slave)
     assert got[0] == got[1]
+
+
+def test_a_write_the_os_cannot_take_at_once_still_arrives_whole_and_in_order(
+        device: tuple[int, ChunkedPort]) -> None:
+    master, port = device
+    data = bytes(range(256)) * 800  # 200 KiB: far more than a pty buffers
+    got = bytearray()
+
+    def drain() -> None:
+        while len(got) < len(data):
+            got.extend(os.read(master, 65536))
+
+    reader = threading.Thread(target=drain, daemon=True)
+    reader.start()
+    assert port.write(data) == len(data)
+    reader.join(timeout=5.0)
+    assert bytes(got) == data
+
+
+def test_a_device_that_vanishes_mid_read_raises_what_pyserial_raises() -> None:
+    import serial  # the reference: pyserial's own port in the same situation
+
+    messages = []
+    for make in (lambda path: ChunkedOpener(SerialSettings(path, 115200, 0.5))(),
+                 lambda path: serial.Serial(path, 115200, timeout=0.5)):
+        master, slave = os.openpty()
+        tty.setraw(master)
+        tty.setraw(slave)
+        port = make(os.ttyname(slave))
+        try:
+            os.close(slave)  # only the port's descriptor is left on the slave side
+            threading.Timer(0.05, lambda m=master: os.close(m)).start()  # unplugged
+            with pytest.raises(serial.SerialException) as raised:
+                port.read_until(b'>')
+            messages.append(str(raised.value))
+        finally:
+            port.close()
+    assert messages[0] == messages[1]

@@ -9,8 +9,14 @@ it before every exchange.
 :class:`ChunkedPort` wraps an open port (:class:`~.transport.SerialPort`) and keeps its contract:
 
 - ``read_until(expected)`` waits for input in one ``select`` for the time left, takes every byte
-  waiting in one ``read``, and returns up to and including ``expected``, or what came within
-  ``timeout`` (a result without ``expected`` timed out, as pyserial's);
+  waiting in one ``os.read`` on the port's descriptor, and returns up to and including
+  ``expected``, or what came within ``timeout`` (a result without ``expected`` timed out, as
+  pyserial's); a read error, or a readable port with nothing to read (a device gone), raises
+  :class:`serial.SerialException` as pyserial's ``read`` does;
+- ``write`` hands the bytes to ``os.write`` once; only what the OS did not take at once goes
+  through the port's own ``write`` (which waits for room up to its write timeout). A
+  transaction is then a write, a select and a read (plus the transport's ``in_waiting``), where
+  pyserial's ``write`` adds a select and its ``read`` a select per chunk;
 - bytes that came after ``expected`` in the same chunk (a late or unsolicited reply) stay here,
   counted by ``in_waiting`` and dropped by ``reset_input_buffer``, so the transport's stale-byte
   discard sees them exactly as it would have seen them in the OS buffer;
@@ -21,11 +27,17 @@ A port without a file descriptor (a ``loop://`` URL) is read through its own ``r
 
 from __future__ import annotations
 
+import os
 import select
 import time
 from collections.abc import Callable
 
+import serial
+
 from jamming_control.devices.transport import SerialPort, SerialSettings, open_serial
+
+READ_CHUNK = 4096
+"""Bytes taken from the OS per read: more than any reply of these devices."""
 
 
 class ChunkedPort:
@@ -55,7 +67,17 @@ class ChunkedPort:
         return len(self._pending) + self._port.in_waiting
 
     def write(self, data: bytes, /) -> int | None:
-        return self._port.write(data)
+        if self._fd is None:
+            return self._port.write(data)
+        try:
+            n = os.write(self._fd, data)
+        except BlockingIOError:
+            n = 0
+        except OSError as exc:
+            raise serial.SerialException(f'write failed: {exc}') from exc
+        if n < len(data):  # the output buffer is full: pyserial waits for room (write_timeout)
+            self._port.write(bytes(data[n:]))
+        return len(data)
 
     def read(self, size: int = 1, /) -> bytes:
         if self._pending:
@@ -79,20 +101,35 @@ class ChunkedPort:
                 del self._pending[:cut]
                 return out
             start = max(0, len(self._pending) - len(expected) + 1)
-            waiting = self._port.in_waiting
-            if not waiting:
-                remaining = None if deadline is None else deadline - time.monotonic()
-                if remaining is not None and remaining <= 0.0:
-                    break
-                readable, _w, _x = select.select([self._fd], [], [], remaining)
-                if not readable:
-                    break
-            chunk = self._port.read(max(1, waiting))
-            if chunk:
-                self._pending.extend(chunk)
+            remaining = None if deadline is None else deadline - time.monotonic()
+            if remaining is not None and remaining <= 0.0:
+                break
+            readable, _w, _x = select.select([self._fd], [], [], remaining)
+            if not readable:
+                break
+            self._pending.extend(self._read_waiting())
         out = bytes(self._pending)
         self._pending.clear()
         return out
+
+    def _read_waiting(self) -> bytes:
+        """Everything the OS holds for this port, after ``select`` said it is readable.
+
+        As pyserial's ``read``: an OS error, or readable with nothing to read (the device is
+        gone), raises :class:`serial.SerialException`.
+        """
+        assert self._fd is not None
+        try:
+            chunk = os.read(self._fd, READ_CHUNK)
+        except BlockingIOError:
+            return b''  # taken by someone else between select and read: wait again
+        except OSError as exc:
+            raise serial.SerialException(f'read failed: {exc}') from exc
+        if not chunk:
+            raise serial.SerialException(
+                'device reports readiness to read but returned no data '
+                '(device disconnected or multiple access on port?)')
+        return chunk
 
     def reset_input_buffer(self) -> None:
         self._pending.clear()
