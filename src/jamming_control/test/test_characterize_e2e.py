@@ -5,8 +5,8 @@ nominal (one line and one finger, to keep it short); the calibration it writes i
 against the sim's truth, read only after the run: chamber time constants V / (G_in + G_leak) and
 V / (G_ex + G_leak) and the leak's V / G_leak, the finger's cable slack, cable stiffness and mu,
 from the description's ``sim:`` section. The finger sweeps go through the turnbuckle node's
-``move_cable`` action and the drives' ``cable_states`` over the SLCAN link (one run on the shared
-machine: slack 1.23 mm of 1.2, 4271 N/m of 4200, mu 0.539 of 0.55). Needs the built workspace;
+``move_cable`` action and the drives' ``cable_states`` over the SLCAN link, each point read once
+the drive settled (:mod:`jamming_control.characterize.settle`). Needs the built workspace;
 about two and a half minutes.
 """
 
@@ -64,11 +64,7 @@ def test_jamming_characterize_sim_writes_a_calibration_that_matches_the_hidden_t
     finger = cal['fingers']['left']
     assert finger['cable_slack_m'] == pytest.approx(SLACK, abs=0.1e-3)
     assert finger['cable_stiffness_n_m'] == pytest.approx(K_CABLE, rel=0.05)
-    # Over ROS the fitted mu comes out 0.54-0.64 of a true 0.55 (three runs, 2026-12-22; the
-    # 85 kPa sweep gives no bending stiffness and the tension-travel skew of the drive's
-    # readings biases the slopes), against 0.998-1.000 on the pure sim
-    # (test_characterize.py): 20 % here until that bias is found (issue 18 stays open).
-    assert finger['friction_coefficient'] == pytest.approx(MU, rel=0.20)
+    assert finger['friction_coefficient'] == pytest.approx(MU, rel=0.10)
     assert (out / 'finger_left.png').is_file()
     check = subprocess.run([sys.executable, '-m', 'jamming_control.cli.main', 'config', 'check',
                             str(config), '--calibration', str(out / 'calibration.yaml')],
