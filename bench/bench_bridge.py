@@ -9,6 +9,13 @@ driver, the mode manager), one ``foxglove_bridge`` process:
    window costs <= 5 % of one core. Printed by thread name too (the forwarding thread names
    itself ``foxglove-fwd``; ``foxglove_bridge`` is the node's executor; ``dds.*`` the
    middleware; ``tokio-rt-worker`` the WebSocket server).
+   Floors, measured over the same window in child processes of their own (``--child floor``):
+   (a) a plain rclpy process with raw subscriptions to the same topics, the same QoS (the
+   bridge's rule over the offered profiles, depth 10) and the same executor (EventsExecutor),
+   whose callback only counts; (b) the same process handing each message to a foxglove-sdk
+   server's channel (``BaseChannel.log``, the cheapest way in) with one WebSocket client
+   subscribed to every channel, no work of ours. Printed: the bridge's CPU over each floor,
+   and what the target means against them (a bridge can be no cheaper than floor (b)).
 2. Latency: for every message whose type starts with ``std_msgs/Header`` (read from the schema
    the bridge advertises), arrival time minus the header stamp (the publisher's wall clock at
    publish), at a WebSocket client (asyncio, speaking the protocol from the spec) and at a
@@ -65,13 +72,16 @@ if not CHILD:
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ.pop('ROS_LOCALHOST_ONLY', None)
 
+import foxglove  # noqa: E402
 import rclpy  # noqa: E402
 from foxglove_client import SUBPROTOCOL, FoxgloveClient  # noqa: E402
 from jamming_control.nodes.recorder_node import message_class, subscription_qos  # noqa: E402
 from playwright.sync_api import sync_playwright  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.experimental import EventsExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
+from rclpy.task import Future  # noqa: E402
 from system_stack import system_stack  # noqa: E402
 from websockets.asyncio.client import connect as ws_connect  # noqa: E402
 
@@ -97,7 +107,11 @@ def cpu_seconds(pid: int) -> float:
 
 
 def thread_cpu_seconds(pid: int) -> dict[str, float]:
-    """CPU time so far per thread name of process ``pid`` (threads of one name summed), s."""
+    """CPU time so far per thread name of process ``pid`` (threads of one name summed), s.
+
+    Fast DDS names its threads ``dds.<kind>.<port or id>`` (``udp``, ``shm``, ``ev``, ...):
+    they are summed per kind.
+    """
     out: dict[str, float] = {}
     for task in Path(f'/proc/{pid}/task').iterdir():
         try:
@@ -105,11 +119,26 @@ def thread_cpu_seconds(pid: int) -> dict[str, float]:
         except OSError:
             continue  # the thread ended
         name = text[text.index('(') + 1:text.rindex(')')]
-        name = 'middleware (dds.*)' if name.startswith('dds.') else name
+        if name.startswith('dds.'):  # Fast DDS: dds.<kind>.<port or id>; kinds kept apart
+            name = 'dds.' + name.split('.')[1]
         fields = text.rsplit(')', 1)[1].split()
         out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / os.sysconf(
             'SC_CLK_TCK')
     return out
+
+
+def thread_shares(before: dict[str, float], after: dict[str, float],
+                  seconds: float) -> dict[str, float]:
+    """Share of one core per thread name between two :func:`thread_cpu_seconds`."""
+    return {name: (value - before.get(name, 0.0)) / seconds for name, value in after.items()}
+
+
+def thread_text(shares: dict[str, float]) -> str:
+    """``name x.xx %, ...`` largest first, with the middleware's threads (dds.*) summed too."""
+    middleware = sum(share for name, share in shares.items() if name.startswith('dds.'))
+    return ', '.join(f'{name} {share * 100:.2f} %' for name, share in
+                     sorted(shares.items(), key=lambda item: -item[1]) if share >= 0.0005) + (
+        f' (middleware dds.* together {middleware * 100:.2f} %)')
 
 
 def browser_cpu_seconds() -> float:
@@ -200,6 +229,68 @@ class Direct:
         self.context.try_shutdown()
 
 
+class Floor:
+    """A floor for the bridge's CPU: what any rclpy process pays to receive the same messages.
+
+    Raw subscriptions to ``topics`` ({topic: type}) with the QoS the bridge would choose
+    (``subscription_qos`` over the offered profiles, depth 10), spun by rclpy's EventsExecutor
+    (the bridge's forwarder's), on a node without parameter services or rosout. Without
+    ``schemas`` the callback only counts; with ``schemas`` ({topic: (name, encoding, text)}) a
+    foxglove-sdk server on a free port gets one channel per topic and the callback is the
+    channel's ``BaseChannel.log`` (no Python frame per message). :meth:`spin` runs in the
+    calling thread until ``stop()`` returns true (checked once a second).
+    """
+
+    def __init__(self, topics: dict[str, str], schemas: dict[str, list[str]] | None) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = Node('bench_bridge_floor_fox' if schemas else 'bench_bridge_floor_raw',
+                         context=self.context, start_parameter_services=False,
+                         enable_rosout=False)
+        self.count = 0
+        self.server: Any = None
+        self.channel_ids: dict[int, str] = {}
+        deadline = time.monotonic() + 10.0
+        offered: dict[str, list[Any]] = {}
+        for topic in topics:  # the bridge subscribes once it sees the publishers: the same
+            while not (infos := self.node.get_publishers_info_by_topic(topic)) and (
+                    time.monotonic() < deadline):
+                time.sleep(0.05)
+            offered[topic] = [info.qos_profile for info in infos]
+        callbacks: dict[str, Callable[[bytes], Any]] = {t: self._count for t in topics}
+        if schemas:
+            self.fox_context = foxglove.Context()  # kept: its channels go with it
+            self.server = foxglove.start_server(
+                name='bench floor', host='127.0.0.1', port=0, supported_encodings=['cdr'],
+                context=self.fox_context, message_backlog_size=1024)
+            for topic, (name, encoding, text) in schemas.items():
+                channel = foxglove.Channel(
+                    topic, schema=foxglove.Schema(name=name, encoding=encoding,
+                                                  data=text.encode()),
+                    message_encoding='cdr', context=self.fox_context)
+                self.channel_ids[channel.id()] = topic
+                callbacks[topic] = channel.base.log
+        for topic, type_name in topics.items():
+            self.node.create_subscription(message_class(type_name), topic, callbacks[topic],
+                                          subscription_qos(offered[topic], 10), raw=True)
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def _count(self, _data: bytes) -> None:
+        self.count += 1
+
+    def spin(self, stop: Callable[[], bool]) -> None:
+        while not stop():
+            self.executor.spin_until_future_complete(Future(), timeout_sec=1.0)
+
+    def close(self) -> None:
+        if self.server is not None:
+            self.server.stop()
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
 def child(kind: str, config_json: str) -> int:
     """``--child direct|ws CONFIG``: subscribe, say ``ready``; record between start and stop.
 
@@ -218,6 +309,20 @@ def child(kind: str, config_json: str) -> int:
             commands.append(line.strip())
         commands.append('stop')
 
+    if kind == 'floor':
+        floor = Floor(config['topics'], config['schemas'])
+        try:
+            ready = {'port': floor.server.port if floor.server else None,
+                     'channels': floor.channel_ids}
+            print('ready ' + json.dumps(ready), flush=True)
+            threading.Thread(target=read_commands, daemon=True).start()
+            floor.spin(lambda: 'start' in commands)
+            count0 = floor.count
+            floor.spin(lambda: 'stop' in commands)
+            print(json.dumps({'messages': floor.count - count0}), flush=True)
+            return 0
+        finally:
+            floor.close()
     if kind == 'direct':
         direct = Direct(config)
         try:
@@ -282,17 +387,26 @@ async def ws_child(config: dict[str, Any], commands: deque[str],
 
 
 class ChildProcess:
-    """A :func:`child` of this script: started, then ``start``, ``stop`` (its results)."""
+    """A :func:`child` of this script: started, :meth:`wait_ready`, ``start``, ``stop``."""
 
     def __init__(self, kind: str, config: object) -> None:
+        self.kind = kind
         self.process = subprocess.Popen(
             [sys.executable, __file__, '--child', kind, json.dumps(config)],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         assert self.process.stdout is not None and self.process.stdin is not None
         self._in, self._out = self.process.stdin, self.process.stdout
-        if self._out.readline().strip() != 'ready':
-            raise SystemExit(f'bench: the {kind} client did not start')
+        self.pid = self.process.pid
+        self.ready: dict[str, Any] = {}
         self.results: dict[str, Any] = {}
+
+    def wait_ready(self) -> ChildProcess:
+        """Block until the child says ``ready`` (keeping what it says after the word)."""
+        word, _, rest = self._out.readline().strip().partition(' ')
+        if word != 'ready':
+            raise SystemExit(f'bench: the {self.kind} child did not start')
+        self.ready = json.loads(rest) if rest else {}
+        return self
 
     def send(self, command: str) -> None:
         self._in.write(command + '\n')
@@ -393,22 +507,39 @@ def main() -> int:
                     client.pump(args.seconds)
                     idle = (cpu_seconds(bridge.pid) - cpu0) / (time.monotonic() - t0)
 
+                floor_topics = {c['topic']: c['schemaName'] for c in channels.values()}
                 clients.append(ChildProcess('direct', timed))
                 clients.append(ChildProcess('ws', {
                     'url': f'ws://127.0.0.1:{port}', 'timed': sorted(timed),
                     'channels': {str(cid): c['topic'] for cid, c in channels.items()}}))
+                clients.append(ChildProcess('floor', {'topics': floor_topics, 'schemas': None}))
+                clients.append(ChildProcess('floor', {'topics': floor_topics, 'schemas': {
+                    c['topic']: [c['schemaName'], c['schemaEncoding'], c['schema']]
+                    for c in channels.values()}}))
+                for measuring in clients:
+                    measuring.wait_ready()
+                floor_fox = clients[3].ready
+                clients.append(ChildProcess('ws', {
+                    'url': f'ws://127.0.0.1:{floor_fox["port"]}', 'timed': sorted(timed),
+                    'channels': floor_fox['channels']}).wait_ready())
+                measured = {'bridge': bridge.pid, 'floor (a)': clients[2].pid,
+                            'floor (b)': clients[3].pid}
                 for measuring in clients:
                     measuring.send('start')
-                cpu0, t0 = cpu_seconds(bridge.pid), time.monotonic()
-                threads0 = thread_cpu_seconds(bridge.pid)
+                cpu0 = {name: cpu_seconds(pid) for name, pid in measured.items()}
+                threads0 = {name: thread_cpu_seconds(pid) for name, pid in measured.items()}
+                t0 = time.monotonic()
                 spy = start_profile(args.profile, bridge.pid, args.seconds)
                 time.sleep(args.seconds)
                 if spy is not None:
                     spy.wait(30.0)
                 busy_s = time.monotonic() - t0
-                busy = (cpu_seconds(bridge.pid) - cpu0) / busy_s
-                threads1 = thread_cpu_seconds(bridge.pid)
-                direct, ws = (measuring.stop() for measuring in clients)
+                cpu = {name: (cpu_seconds(pid) - cpu0[name]) / busy_s
+                       for name, pid in measured.items()}
+                threads = {name: thread_shares(threads0[name], thread_cpu_seconds(pid), busy_s)
+                           for name, pid in measured.items()}
+                load = os.getloadavg()[0]
+                direct, ws, floor_a, _floor_b, ws_floor = (m.stop() for m in clients)
             finally:
                 for measuring in clients:
                     measuring.close()
@@ -423,19 +554,35 @@ def main() -> int:
     frames = int(ws['frames'])
     ws_latency, to_bridge, to_client = ws['latency'], ws['to_bridge'], ws['to_client']
     direct_latency = direct['latency']
-    rate = frames / busy_s
-    print(f'forwarded: {frames} messages in {busy_s:.1f} s ({rate:.0f} msg/s) on '
-          f'{len(channels)} channels')
+    busy = cpu['bridge']
+    print(f'forwarded: {frames} messages in {busy_s:.1f} s ({frames / busy_s:.0f} msg/s) on '
+          f'{len(channels)} channels; floor (a) took {floor_a["messages"] / busy_s:.0f} msg/s, '
+          f'floor (b)\'s client got {ws_floor["frames"] / busy_s:.0f} msg/s')
     print(f'bridge CPU: idle (no client) {idle * 100:.2f} % of one core; forwarding everything '
           f'{busy * 100:.2f} % (target <= {CPU_TARGET * 100:.0f} %)')
-    shares = sorted(((name, (value - threads0.get(name, 0.0)) / busy_s)
-                     for name, value in threads1.items()), key=lambda item: -item[1])
-    print('  by thread: ' + ', '.join(f'{name} {share * 100:.2f} %' for name, share in shares
-                                      if share >= 0.0005))
-    print(f'  machine load average during the run: {os.getloadavg()[0]:.1f} on '
-          f'{os.cpu_count()} cores')
-    if busy > CPU_TARGET:
+    print('  by thread: ' + thread_text(threads['bridge']))
+    print(f'floor (a), plain rclpy raw subscriber (EventsExecutor, same topics and QoS): '
+          f'{cpu["floor (a)"] * 100:.2f} %; by thread: {thread_text(threads["floor (a)"])}')
+    print(f'floor (b), (a) + foxglove-sdk server, BaseChannel.log, one client: '
+          f'{cpu["floor (b)"] * 100:.2f} %; by thread: {thread_text(threads["floor (b)"])}')
+    print(f'  bridge / floor (a) = {busy / cpu["floor (a)"]:.2f}, bridge / floor (b) = '
+          f'{busy / cpu["floor (b)"]:.2f}; the bridge\'s own cost above floor (b): '
+          f'{(busy - cpu["floor (b)"]) * 100:+.2f} points')
+    print(f'  machine load average during the run: {load:.1f} on {os.cpu_count()} cores')
+    if busy <= CPU_TARGET:
+        print('  verdict: CPU target met')
+    elif cpu['floor (b)'] > CPU_TARGET:
+        print(f'  verdict: CPU target missed, and below the floor: receiving these messages '
+              f'with rclpy and handing them to foxglove-sdk alone costs '
+              f'{cpu["floor (b)"] * 100:.2f} % > {CPU_TARGET * 100:.0f} %')
+        failures.append('CPU (below the floor)')
+    else:
+        print(f"  verdict: CPU target missed by the bridge's own cost (floor (b) "
+              f'{cpu["floor (b)"] * 100:.2f} % fits the target)')
         failures.append('CPU')
+    if ws_floor['latency']:
+        print(f'  floor (b) latency publish -> frame, median: '
+              f'{statistics.median(ws_floor["latency"]) * 1000:.2f} ms')
     direct_median = statistics.median(direct_latency) if direct_latency else 0.0
     ws_median = statistics.median(ws_latency) if ws_latency else float('inf')
     added = ws_median - direct_median
