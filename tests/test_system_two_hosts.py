@@ -358,7 +358,7 @@ def test_commands_sent_straight_to_the_drivers_during_a_partition_are_refused_as
         time.sleep(0.3)
         out.say('send')
         sent = out.next_json(10.0)['t']
-        time.sleep(6.0 - (time.monotonic() - down))
+        time.sleep(max(0.0, 6.0 - (time.monotonic() - down)))
         split.rig.set_link(True)
         up = time.monotonic()
 
