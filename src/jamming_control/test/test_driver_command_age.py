@@ -9,6 +9,7 @@ waited in the network. What reached the device is read from the emulator.
 from __future__ import annotations
 
 import re
+import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -318,3 +319,26 @@ def test_a_stale_cable_target_and_a_stale_move_goal_send_no_frame_and_a_fresh_ta
         assert ros_probe.wait_until(lambda: drives.axis(0).input_pos == pytest.approx(40.0),
                                     10.0), drives.axis(0).input_pos
         assert drives.axis(0).state == 8  # armed: closed loop
+
+
+def test_stale_commands_do_not_feed_the_watchdog_so_the_device_still_goes_safe_on_time(
+        alicat: tuple[AlicatEmulator, PtyServer], ros_run: Callable[..., Any],
+        ros_probe: Any) -> None:
+    device, server = alicat
+    process = start_regulator(server, ros_run, ros_probe, '-p', 'watchdog_timeout_s:=1.0')
+    armed = set_pressure(ros_probe, -20000.0, now_stamp(ros_probe))  # arms the watchdog
+    assert armed.accepted, armed.message
+    armed_at = time.monotonic()
+    # Stale copies keep arriving (a writer's history resent after an outage), every 0.2 s.
+    refusals = 0
+    while time.monotonic() - armed_at < 2.0:
+        stale = set_pressure(ros_probe, -40000.0, now_stamp(ros_probe, age_s=5.0))
+        refusals += not stale.accepted
+        ros_probe.spin(0.2)
+    match = re.search(r'watchdog: no command or heartbeat for (\d+\.\d\d) s \(limit 1\.00 s\); '
+                      r'safe state: setpoint 0 Pa gauge', process.log())
+    assert match, process.tail(20)
+    assert refusals >= 5
+    # Silence counted from the one fresh command: the stale ones did not feed it.
+    assert 1.0 <= float(match.group(1)) < 1.5
+    assert device.state().setpoint_gauge_pa == 0.0
