@@ -32,6 +32,7 @@ from jamming_control.characterize.errors import (
 from jamming_control.characterize.fits import fit_leak, fit_step
 from jamming_control.characterize.protocol import default_protocol
 from jamming_control.characterize.report import write_report
+from jamming_control.characterize.settle import SettleSettings
 from jamming_control.characterize.sim_port import SimRigPort, randomized_description
 from jamming_control.devices.pressure_sensor import RatiometricSensor
 from jamming_sim.rig.pneumatics import Line, Regulator, Valve
@@ -173,6 +174,36 @@ def test_a_run_on_a_randomized_rig_recovers_every_time_constant_leak_and_mu(
         assert finger.friction.mu == pytest.approx(t['mu'], rel=0.10), finger.name
         assert finger.cable.stiffness_n_m == pytest.approx(t['k'], rel=0.05)
         assert finger.cable.slack_m == pytest.approx(t['slack'], abs=0.1e-3)
+
+
+@pytest.mark.parametrize('seed', SEEDS)
+def test_a_run_through_the_emulated_turnbuckle_drives_recovers_slack_stiffness_and_mu(
+        seed: int) -> None:
+    # The drives as over ROS: the sim's ODrive axis moved like the turnbuckle node moves it,
+    # each point read once the drive settled.
+    desc = randomized_rig(seed)
+    port = SimRigPort(Rig(desc, rate_hz=RATE_HZ), drive=True)
+    results = run(port, desc, default_protocol(desc, lines=[]))
+    truth = _truth(desc)  # read only now, after the fits
+    for finger in results.fingers:
+        t = truth[finger.name]
+        assert finger.friction.mu == pytest.approx(t['mu'], rel=0.03), finger.name
+        assert finger.cable.stiffness_n_m == pytest.approx(t['k'], rel=0.01)
+        assert finger.cable.slack_m == pytest.approx(t['slack'], abs=0.02e-3)
+
+
+def test_points_read_as_soon_as_each_drive_move_ends_miss_the_slack_and_mu() -> None:
+    # What the ROS port did before it waited for the drive to settle: the torque estimate
+    # still carries the rotor's transient (seed 11: slack 0.15 mm long on both fingers, mu
+    # 8 % and 13 % high).
+    desc = randomized_rig(SEEDS[0])
+    hasty = SettleSettings(window_s=0.02, tension_tol_n=100.0, travel_tol_m=1.0)
+    results = run(SimRigPort(Rig(desc, rate_hz=RATE_HZ), drive=True, settle=hasty), desc,
+                  default_protocol(desc, lines=[]))
+    truth = _truth(desc)
+    for finger in results.fingers:
+        assert finger.cable.slack_m > truth[finger.name]['slack'] + 0.1e-3, finger.name
+    assert max(abs(f.friction.mu / truth[f.name]['mu'] - 1.0) for f in results.fingers) > 0.05
 
 
 def test_a_run_writes_a_report_plots_and_a_calibration_the_validator_accepts(

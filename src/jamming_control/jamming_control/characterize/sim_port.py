@@ -9,7 +9,15 @@ no ptys, no sleeping), and measures what the real devices would give the stack, 
   valve board's ``poll_rate_hz``;
 * regulator reading: the regulator's sensor (outlet pressure), sampled at the same instants;
 * cable: the travel commanded and the tension the drive's torque gives
-  (``tension_n`` plus optional Gaussian noise ``tension_noise_n``).
+  (``tension_n`` plus optional Gaussian noise ``tension_noise_n``), ``cable_settle_s`` after
+  the travel was set; or, with ``drive=True``, what the turnbuckle drive reports: the sim's
+  ODrive axis (:class:`jamming_sim.emulators.odrive.AxisSim` with the simulated rig's
+  turnbuckle gains, loaded by the finger's cable law) is moved as the turnbuckle node moves it
+  (a setpoint every ``DRIVE_TICK_S``, ramped at the finger's ``max_speed_m_s`` with the ramp
+  speed as velocity feed-forward; the move ends once the ramp is done and the travel is within
+  ``DRIVE_TRAVEL_TOLERANCE_M``), and the point is read as the ROS port reads it: once the
+  drive settled (:func:`~jamming_control.characterize.settle.settled_reading` on its (time,
+  travel, torque x torque_to_tension) samples every ``DRIVE_TICK_S``).
 
 The port moves the sim's object out of the fingers' reach at construction (the protocol is run
 with the grasper empty). Not thread-safe.
@@ -23,28 +31,64 @@ They are for tests and benchmarks, after a fit: the engine never calls them.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
+from jamming_sim.emulators.odrive import CLOSED_LOOP, AxisSim
+from jamming_sim.rig import devices
+from jamming_sim.rig.fingers import FingerBody
 from jamming_sim.rig.rig import Rig
 from jamming_sim.rig_description import RigDescription, parse_rig_description
 
 from jamming_control.characterize.engine import LineTrace
 from jamming_control.characterize.errors import CharacterizeError
+from jamming_control.characterize.settle import (
+    CableSample,
+    SettleSettings,
+    newest_window,
+    settled_reading,
+    window_mean,
+)
 from jamming_control.devices.pressure_sensor import RatiometricSensor
 
 _VALVES = {'PRESSURIZE': (True, False), 'HOLD': (False, False), 'VENT': (False, True)}
+DRIVE_TICK_S = 0.02  # the turnbuckle node's poll and cable_states period (50 Hz)
+DRIVE_TRAVEL_TOLERANCE_M = 2.0e-4  # the node's travel_tolerance_m: a move ends this close
+
+
+def _cable_load(body: FingerBody) -> Callable[[float, float, float], float]:
+    """The load-torque hook of ``body``'s axis: its cable law's tension at the axis position."""
+    def load(_now: float, pos_rev: float, _vel_rev_s: float) -> float:
+        return body.load_torque(pos_rev)
+    return load
 
 
 class SimRigPort:
     """Drives a pure :class:`Rig` (see the module docstring)."""
 
     def __init__(self, rig: Rig, tension_noise_n: float = 0.0, seed: int = 0,
-                 cable_settle_s: float = 0.04) -> None:
+                 cable_settle_s: float = 0.04, drive: bool = False,
+                 settle: SettleSettings | None = None) -> None:
         self.rig = rig
+        self.settle = settle or SettleSettings()
+        self._axes: dict[str, AxisSim] = {}
+        if drive:
+            for body in rig.fingers:
+                axis = AxisSim(node_id=body.spec.node_id,
+                               inertia_kg_m2=devices.TURNBUCKLE_INERTIA_KG_M2,
+                               damping_nm_per_rev_s=devices.TURNBUCKLE_DAMPING_NM_PER_REV_S,
+                               vel_gain=devices.TURNBUCKLE_VEL_GAIN_NM_PER_REV_S,
+                               vel_integrator_gain=(
+                                   devices.TURNBUCKLE_VEL_INTEGRATOR_GAIN_NM_PER_REV),
+                               pos_gain=devices.TURNBUCKLE_POS_GAIN_PER_S)
+                axis.set_load_torque(_cable_load(body))
+                axis.state = CLOSED_LOOP
+                axis.pos = axis.input_pos = body.travel_m / body.spec.travel_per_motor_rev_m
+                axis.step(rig.time_s)
+                self._axes[body.name] = axis
         desc = rig.description
         self.period_s = 1.0 / desc.valve_board.poll_rate_hz
         self._next_sample = rig.time_s
@@ -108,6 +152,8 @@ class SimRigPort:
     def move_cable(self, finger: str, travel_m: float) -> tuple[float, float]:
         """Set the travel, let the drive settle, return (travel, tension)."""
         self._alive(finger)
+        if finger in self._axes:
+            return self._drive_move(finger, travel_m)
         spec = self.rig.description.fingers[finger]
         self.rig.set_cable_travel(finger, spec.home_travel_m + travel_m)
         self.rig.step(self._settle_steps)
@@ -116,12 +162,58 @@ class SimRigPort:
             tension += float(self._rng.normal(0.0, self._noise))
         return travel_m, tension
 
+    def _drive_tick(self, finger: str) -> None:
+        """Advance the rig and the finger's axis by one ``DRIVE_TICK_S``."""
+        rig = self.rig
+        axis = self._axes[finger]
+        body = rig.finger_by_name[finger]
+        end = rig.time_s + DRIVE_TICK_S
+        while rig.time_s < end - 1e-9:
+            rig.step()
+            axis.step(rig.time_s)
+            rig.set_cable_travel(finger, body.travel_from_motor(axis.pos))
+
+    def _drive_move(self, finger: str, travel_m: float) -> tuple[float, float]:
+        spec = self.rig.description.fingers[finger]
+        axis = self._axes[finger]
+        lead = spec.travel_per_motor_rev_m
+        goal = spec.home_travel_m + travel_m
+        axis.step(self.rig.time_s)  # it held its position while the port recorded
+        setpoint = axis.pos * lead
+        speed = spec.max_speed_m_s
+        while True:  # the ramp, as the turnbuckle node runs it
+            step = speed * DRIVE_TICK_S
+            ramping = abs(goal - setpoint) > step
+            setpoint = setpoint + math.copysign(step, goal - setpoint) if ramping else goal
+            axis.input_pos = setpoint / lead
+            axis.vel_ff = math.copysign(speed, goal - setpoint) / lead if ramping else 0.0
+            self._drive_tick(finger)
+            if not ramping and abs(axis.pos * lead - goal) <= DRIVE_TRAVEL_TOLERANCE_M:
+                break
+        samples: list[CableSample] = []
+        waited = 0.0
+        while True:
+            self._drive_tick(finger)
+            waited += DRIVE_TICK_S
+            tension = axis.torque * spec.torque_to_tension_n_per_nm
+            if self._noise > 0.0:
+                tension += float(self._rng.normal(0.0, self._noise))
+            samples.append((self.rig.time_s, axis.pos * lead - spec.home_travel_m, tension))
+            reading = settled_reading(samples, self.settle)
+            if reading is not None:
+                return reading
+            if waited >= self.settle.max_wait_s:
+                return window_mean(newest_window(samples, self.settle.window_s) or samples)
+
     def make_safe(self, lines: Sequence[str], fingers: Sequence[str]) -> None:
         """Vent ``lines``, cables home, 5 s to settle (never raises)."""
         for n in lines:
             self.rig.command_line(n, False, True)
         for f in fingers:
-            self.rig.set_cable_travel(f, self.rig.description.fingers[f].home_travel_m)
+            if f in self._axes:
+                self._drive_move(f, 0.0)
+            else:
+                self.rig.set_cable_travel(f, self.rig.description.fingers[f].home_travel_m)
         self.rig.run_for(5.0)
 
 
