@@ -504,8 +504,12 @@ def main() -> int:
                           'header stamp')
                     time.sleep(2.0)
                     cpu0, t0 = cpu_seconds(bridge.pid), time.monotonic()
+                    idle_threads0 = thread_cpu_seconds(bridge.pid)
                     client.pump(args.seconds)
-                    idle = (cpu_seconds(bridge.pid) - cpu0) / (time.monotonic() - t0)
+                    idle_s = time.monotonic() - t0
+                    idle = (cpu_seconds(bridge.pid) - cpu0) / idle_s
+                    idle_threads = thread_shares(idle_threads0, thread_cpu_seconds(bridge.pid),
+                                                 idle_s)
 
                 floor_topics = {c['topic']: c['schemaName'] for c in channels.values()}
                 clients.append(ChildProcess('direct', timed))
@@ -561,6 +565,7 @@ def main() -> int:
     print(f'bridge CPU: idle (no client) {idle * 100:.2f} % of one core; forwarding everything '
           f'{busy * 100:.2f} % (target <= {CPU_TARGET * 100:.0f} %)')
     print('  by thread: ' + thread_text(threads['bridge']))
+    print('  idle, by thread: ' + thread_text(idle_threads))
     print(f'floor (a), plain rclpy raw subscriber (EventsExecutor, same topics and QoS): '
           f'{cpu["floor (a)"] * 100:.2f} %; by thread: {thread_text(threads["floor (a)"])}')
     print(f'floor (b), (a) + foxglove-sdk server, BaseChannel.log, one client: '

@@ -13,7 +13,13 @@ parameter services, no rosout, no guard condition, global remappings ignored so 
 does not rename it onto the bridge) spun by rclpy's ``EventsExecutor`` (C++, rclpy 7.1 pinned
 in requirements/): the middleware's new-message callback queues an event, and the executor
 takes the serialized message and calls the subscription's callback, which is the Foxglove
-channel's ``log`` itself. No Python frame of ours runs per message.
+channel's ``log`` itself (foxglove-sdk's ``BaseChannel.log``, in Rust). No Python frame runs
+per message.
+
+The same node in a ROS context (DDS participant) of its own, with the forwarded topics'
+readers only, was tried: in that run its middleware threads still cost 0.6 % of a core more
+than a plain subscriber's (bench_bridge, docs/live_view.md), so the forwarder shares the
+bridge's participant (one participant fewer for everyone to discover).
 
 Threads: only the forwarding thread creates, spins and destroys the subscriptions (in rclpy
 7.1.6 ``EventsExecutor.wake()`` called from another thread while it spins deadlocks, and
