@@ -1,7 +1,7 @@
 """Characterization on randomized simulated rigs: recovered vs true, per parameter, as ratios.
 
 Run: PYTHONPATH=src/jamming_control:src/jamming_sim .venv/bin/python bench/bench_characterize.py
-     [--seeds 11 22 33] [--rate 100]
+     [--seeds 11 22 33] [--rate 100] [--drive]
 (or after ``source scripts/env.sh``: ``python bench/bench_characterize.py``).
 
 Each seed draws a rig whose ``sim:`` truth differs from nominal
@@ -10,7 +10,9 @@ on the pure simulated rig (virtual time, the valve board's 10-bit chamber sensor
 rate) and only then reads the truth. Printed per parameter: recovered / true (1.000 = exact),
 with the targets of issue 18: time constants within 5 %, leaks within 10 %, mu within 10 %.
 Also the protocol's duration in sim time (the real-time length of ``jamming characterize``
-without the ROS round trips) and the wall time of the run here.
+without the ROS round trips) and the wall time of the run here. With ``--drive`` the finger
+sweeps go through the sim's emulated ODrive axes as over ROS, each point read once the drive
+settled (``SimRigPort(drive=True)``); without it the cable travel is set directly.
 
 Then the calibrated stack (``--stack``, on by default; ``--only-stack`` skips the seeds): two rigs
 whose finger lines are faster (0.24 s) and slower (1.5 s) than nominal (0.67 s) are
@@ -60,6 +62,8 @@ def main() -> int:
                         help='skip the calibrated-stack comparison')
     parser.add_argument('--only-stack', action='store_true',
                         help='only the calibrated-stack comparison')
+    parser.add_argument('--drive', action='store_true',
+                        help='sweep the fingers through the emulated ODrive axes')
     args = parser.parse_args()
     ok = True
     if not args.only_stack:
@@ -77,7 +81,8 @@ def characterization(args: argparse.Namespace) -> bool:
     for seed in args.seeds:
         desc = randomized_description(ROOT / 'config' / 'rig_sim.yaml', seed)
         t0 = time.perf_counter()
-        results = run(SimRigPort(Rig(desc, rate_hz=args.rate)), desc, default_protocol(desc))
+        port = SimRigPort(Rig(desc, rate_hz=args.rate), drive=args.drive)
+        results = run(port, desc, default_protocol(desc))
         wall = time.perf_counter() - t0
         truth = sim_truth(desc)  # read only after the fit
         rows = []
