@@ -13,7 +13,7 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from enum import Enum
 from typing import Generic, Protocol, TypeVar
 
@@ -248,7 +248,8 @@ class SerialLink(Generic[Probe]):
         self._state = ConnectionState.CLOSED
         self._reconnector = Reconnector(backoff, clock)
         self._consecutive_timeouts = 0
-        self._counters = LinkCounters()
+        # Plain counts (two increments per transaction); `counters` snapshots them.
+        self._counts: dict[str, int] = dict.fromkeys(LinkCounters.__dataclass_fields__, 0)
 
     @property
     def connection_state(self) -> ConnectionState:
@@ -259,7 +260,7 @@ class SerialLink(Generic[Probe]):
     def counters(self) -> LinkCounters:
         """A snapshot of the link counters."""
         with self._lock:
-            return self._counters
+            return LinkCounters(**self._counts)
 
     @property
     def last_error(self) -> str:
@@ -280,9 +281,9 @@ class SerialLink(Generic[Probe]):
         raise NotImplementedError
 
     def _count(self, **increments: int) -> None:
-        current = self._counters
-        self._counters = replace(
-            current, **{k: getattr(current, k) + v for k, v in increments.items()})
+        counts = self._counts
+        for key, value in increments.items():
+            counts[key] += value
 
     def _not_connected(self, what: str = 'reconnecting') -> NotConnectedError:
         if self._state is ConnectionState.CLOSED:
@@ -381,7 +382,7 @@ class SerialLink(Generic[Probe]):
         except NotConnectedError as exc:
             self._reconnector.failed(str(exc))
             raise self._not_connected('cannot open port') from exc
-        was_lost_before = self._counters.link_losses > 0
+        was_lost_before = self._counts['link_losses'] > 0
         self._state = ConnectionState.CONNECTED
         try:
             result = self._probe()
