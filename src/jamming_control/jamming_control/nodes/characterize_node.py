@@ -210,6 +210,8 @@ class RosRigPort:
                               target_travel_m=float(travel_m), max_speed_m_s=0.0,
                               stop_on_contact=False, timeout_s=0.0)
         for attempt in range(1, ARM_ATTEMPTS + 1):
+            # stamped per attempt: the turnbuckles refuse a goal older than command_max_age_s
+            goal.stamp = self.node.get_clock().now().to_msg()
             handle = _wait(self._move.send_goal_async(goal), 10.0, 'turnbuckles/move_cable')
             if not handle.accepted:
                 raise CharacterizeError(f'move_cable {finger} to {travel_m * 1e3:.2f} mm '
