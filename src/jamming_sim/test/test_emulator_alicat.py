@@ -179,3 +179,26 @@ def test_stop_streaming_is_ignored_by_a_device_that_is_not_streaming() -> None:
     assert emu.receive(b'@@ A\r', 0.0) == b''
     assert emu.unit_id == 'B'
     assert emu.receive(b'B\r', 0.0) == b'B +000.00 +000.00\r'
+
+
+def test_an_idle_emulator_is_never_due_a_streaming_one_at_its_frame_rate_a_ramping_one_at_50_hz(
+        ) -> None:
+    woken: list[bool] = []
+    emu = AlicatEmulator(ramp_rate=2.0)
+    emu.set_waker(lambda: woken.append(True))
+    emu.receive(b'A\r', 1.0)
+    assert emu.next_due() == math.inf  # a polled controller answers; nothing to do meanwhile
+    emu.receive(b'AS1.0\r', 2.0)  # ramps 2 psi/s: half a second to get there
+    assert emu.next_due() == pytest.approx(2.02)
+    emu.tick(2.6)
+    assert emu.state().setpoint_gauge_pa == pytest.approx(1.0 * 6894.757, rel=1e-4)
+    assert emu.next_due() == math.inf  # the ramp is over
+    emu.receive(b'A@ @\r', 3.0)
+    assert emu.next_due() == 3.0  # the first frame at once
+    assert emu.tick(3.0).startswith(b'@ ')
+    assert emu.next_due() == pytest.approx(3.05)  # then every 50 ms
+    assert woken == []
+    emu.receive(b'@@ A\r', 3.1)
+    assert emu.next_due() == math.inf
+    emu.start_streaming()  # from another thread (a power-up with streaming saved)
+    assert woken == [True]

@@ -19,7 +19,9 @@ show the current (ramping) value, the second number of ``LS`` the requested one.
 The measured pressure follows the current setpoint with a first-order lag (``time_constant_s``)
 unless a hold is active. The simulated rig replaces that with its own physics through
 :meth:`AlicatEmulator.set_pressure_source` and reads the command through :meth:`state`.
-Thread-safety: the emulator locks internally; hooks run on the server thread.
+Thread-safety: the emulator locks internally; hooks run on the server thread. It is a
+``ScheduledDevice`` (``emulators/pty_server.py``): its server wakes only for a streamed frame or a
+ramp tick, not at a fixed rate.
 """
 
 from __future__ import annotations
@@ -54,6 +56,10 @@ UNITS: dict[str, tuple[float, bool]] = {
 
 #: Seconds between streamed frames (the default rate, primer p. 10: 50 ms).
 STREAM_PERIOD_S = 0.05
+#: While the setpoint ramps, the server ticks the emulator this often (s), so that the sim reading
+#: :meth:`AlicatEmulator.state` sees the ramp move as the controller's would; otherwise the
+#: emulator is due only for its next streamed frame (frames and replies advance it exactly).
+RAMP_TICK_S = 0.02
 
 
 @dataclass(frozen=True)
@@ -149,6 +155,7 @@ class AlicatEmulator:
         self._extra_status: tuple[str, ...] = ()
         self._last_t: float | None = None
         self._source: PressureSource | None = None
+        self._waker: Callable[[], None] | None = None
         self.received: list[str] = []
 
     # ------------------------------------------------------------------ hooks for the sim
@@ -192,6 +199,26 @@ class AlicatEmulator:
         """Put the device into streaming mode, as a power-up with streaming saved would."""
         with self._lock:
             self._streaming = True
+            waker = self._waker
+        if waker is not None:
+            waker()  # its server may be asleep until further notice
+
+    def next_due(self) -> float:
+        """When :meth:`tick` next has work (monotonic s).
+
+        The next streamed frame, or a ramp tick while the setpoint ramps; ``math.inf`` when idle
+        (polls are answered as they arrive, and advance the model exactly).
+        """
+        with self._lock:
+            due = self._next_stream if self._streaming else math.inf
+            if self._setpoint != self._requested and self._last_t is not None:
+                due = min(due, self._last_t + RAMP_TICK_S)
+            return due
+
+    def set_waker(self, waker: Callable[[], None] | None) -> None:
+        """The server's wake-up, called when streaming starts from another thread."""
+        with self._lock:
+            self._waker = waker
 
     def receive(self, data: bytes, now: float) -> bytes:
         """Consume host bytes; answer each complete line."""
