@@ -367,3 +367,32 @@ def test_jamming_up_stopped_by_two_sigterms_still_stops_every_node_in_order(
     stopped = re.findall(r'stopped (\w+) +exit code (\S+)', process.log())
     assert stopped == [('mode_manager', '0'), ('turnbuckles', '0'), ('valves', '0'),
                        ('pressure_regulator', '0'), ('vacuum_regulator', '0'), ('sim_rig', '0')]
+
+
+def test_jamming_up_started_with_sigint_ignored_still_stops_on_sigint(
+        tmp_path: Path, ros_probe: Any) -> None:
+    """A script's background job starts with SIGINT ignored (POSIX shells do that without job
+    control); ``kill -INT`` must still stop the bring-up and every node, as it does ros2 launch."""
+    import os
+    import signal
+
+    import harness
+
+    process = harness.start_executable(
+        'jamming_control', 'jamming',
+        ['up', '--sim', '--part', 'rig', '--config', str(ROOT / 'config/rig_sim.yaml'),
+         '--run-dir', str(tmp_path / 'run'), '--log-dir', str(tmp_path / 'logs')],
+        tmp_path / 'up_logs', name='jamming_up',
+        prefix=['bash', '-c', 'trap "" INT; exec "$@"', 'ignore-sigint'])
+    try:
+        assert ros_probe.wait_until(lambda: 'up in ' in process.log() or not process.alive(),
+                                    90.0), process.tail(30)
+        os.kill(process.pid, signal.SIGINT)  # the bring-up only, as `kill -INT <pid>` does
+        assert ros_probe.wait_until(lambda: not process.alive(), 60.0), process.tail(30)
+    finally:
+        process.stop()
+    assert process.process.returncode == 0, process.tail(30)
+    assert 'stopped (Ctrl-C)' in process.log()
+    stopped = re.findall(r'stopped (\w+) +exit code (\S+)', process.log())
+    assert stopped == [('turnbuckles', '0'), ('valves', '0'), ('pressure_regulator', '0'),
+                       ('vacuum_regulator', '0'), ('sim_rig', '0')]

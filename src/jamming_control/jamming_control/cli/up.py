@@ -276,6 +276,10 @@ def bring_up(args: argparse.Namespace) -> int:
         raise KeyboardInterrupt  # SIGTERM stops the bring-up as cleanly as Ctrl-C
 
     signal.signal(signal.SIGTERM, terminate)
+    # Ctrl-C and `kill -INT` stop it even when it was started with SIGINT ignored (a script's
+    # background job is: POSIX shells without job control ignore SIGINT for `cmd &`), as they
+    # stop ros2 launch; otherwise that stack could only be stopped by SIGTERM.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         with Session(args) as session:
             print('Ctrl-C stops everything.', flush=True)
