@@ -247,11 +247,13 @@ def test_a_partition_during_a_shape_lock_hold_goes_safe_on_the_rig_and_recovers_
     assert back['mode'] == 'SOFT'
 
 
-@pytest.mark.xfail(reason='the rig part now sends the sim truth at 2 Hz (bringup.launch_plan.'
-                          'for_part: about 0.46 Mbit/s in all, 1.76 at 20 Hz), yet an operator '
-                          'joining over the 1 Mbit/s tbf (4 kB bucket) still saw no '
-                          'vacuum_regulator/state within 20 s (2026-12-22): the discovery burst '
-                          'of a new participant, not the data rate, is what the link drops now',
+@pytest.mark.xfail(reason='counted on the wire (RTPS packets leaving the rig veth, idle stack, '
+                          '2026-12-22) the rig side sends 97 kB/s = 0.78 Mbit/s in 223 packets/s '
+                          'before any command: cable_states 19.6 kB/s, participant announcements '
+                          '22.4 kB/s (5 processes x 32 peer ports, rmw_fastrtps LOCALHOST), state '
+                          'topics 12.7 kB/s, ~120 B of headers a packet; with the demo on top the '
+                          'tbf queue overflows (13,000-21,000 packets dropped a run) and calls '
+                          'time out (README, Two computers, known gaps)',
                    strict=True)
 def test_the_demo_passes_over_a_1_mbit_link_and_the_heartbeat_never_misses_its_watchdog(
         split: Split) -> None:
