@@ -48,7 +48,7 @@ class Protocol:
     leak_test_s: float = 8.0
     low_tension_n: float = 5.0
     high_tension_n: float = 28.0
-    sweep_points: int = 24
+    sweep_points: int = 16  # points per sweep (each read once settled: about 0.45 s over ROS)
     max_slack_m: float = 0.006  # a cable slacker than this is refused (check the turnbuckle)
 
     def setpoints_of(self, line: str) -> tuple[float, float, float]:
