@@ -144,11 +144,30 @@ def recover(timeout: float) -> int:
     return 0 if out.get('mode') == 'SOFT' else 1
 
 
+
+def _spin_for(node: Any, seconds: float, out: Any) -> int:
+    """Spin ``node`` for ``seconds``, then close ``out``, the node and rclpy; print ok."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    end = time.monotonic() + seconds
+    try:
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        out.close()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    print(json.dumps({'ok': True}), flush=True)
+    return 0
+
 def watch(seconds: float, out_path: str) -> int:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from jamming_control.nodes.driver_base import LATCHED_QOS
-    from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import Header
     from system_stack import CONNECTION_NAMES, DRIVER_NODES
 
@@ -192,19 +211,7 @@ def watch(seconds: float, out_path: str) -> int:
             Connection, f'{name}/connection',
             lambda m, n=name: write('connection', {'node': n, 'state': CONNECTION_NAMES.get(
                 m.state, str(m.state)), 'detail': m.detail}), LATCHED_QOS)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    end = time.monotonic() + seconds
-    try:
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
-    finally:
-        out.close()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    print(json.dumps({'ok': True}), flush=True)
-    return 0
+    return _spin_for(node, seconds, out)
 
 
 def latency(count: int) -> int:
@@ -287,7 +294,6 @@ def stale(setpoint_pa: float, travel_m: float) -> int:
 
 def stamps(topic: str, seconds: float, out_path: str) -> int:
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
 
     from jamming_interfaces.msg import LineState
 
@@ -301,19 +307,7 @@ def stamps(topic: str, seconds: float, out_path: str) -> int:
         out.flush()
 
     node.create_subscription(LineState, topic, write, 50)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    end = time.monotonic() + seconds
-    try:
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
-    finally:
-        out.close()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    print(json.dumps({'ok': True}), flush=True)
-    return 0
+    return _spin_for(node, seconds, out)
 
 
 def trigger(service: str) -> int:

@@ -79,6 +79,14 @@ def start_bridge(ros_run: Any, *params: str) -> tuple[Any, str]:
     return process, f'ws://127.0.0.1:{port}'
 
 
+def wait_readable(client: FoxgloveClient, name: str, timeout: float = 20.0) -> None:
+    """Wait until the bridge serves parameter ``name`` (``/node.param``)."""
+    deadline = time.monotonic() + timeout
+    while name not in {p['name'] for p in client.get_parameters([name])['parameters']}:
+        assert time.monotonic() < deadline, f'{name} never readable through the bridge'
+        time.sleep(0.3)
+
+
 def line_state(index: int) -> Any:
     from jamming_interfaces.msg import Connection, LineState
 
@@ -388,10 +396,7 @@ def test_a_nodes_parameters_follow_its_parameter_events_once_read_without_the_br
     name = f'/{node}.gain'
     _, url = start_bridge(ros_run)
     with FoxgloveClient(url) as client:
-        deadline = time.monotonic() + 20.0
-        while name not in {p['name'] for p in client.get_parameters([name])['parameters']}:
-            assert time.monotonic() < deadline, f'{name} never readable through the bridge'
-            time.sleep(0.3)
+        wait_readable(client, name)
         # Values in: the bridge drops its list/get clients of this node (each one costs its
         # executor a wait-set entry on every wake-up) ...
         deadline = time.monotonic() + 10.0
@@ -425,10 +430,7 @@ def test_the_bridge_makes_no_parameter_clients_for_a_node_that_offers_no_paramet
         name = f'/{side.node.get_name()}.gain'
         _, url = start_bridge(ros_run)
         with FoxgloveClient(url) as client:
-            deadline = time.monotonic() + 20.0
-            while name not in {p['name'] for p in client.get_parameters([name])['parameters']}:
-                assert time.monotonic() < deadline, f'{name} never readable through the bridge'
-                time.sleep(0.3)
+            wait_readable(client, name)
             # The graph was read with both nodes in it; five more refreshes (0.2 s apart)
             # would have made clients for the mute node, which could never answer them.
             time.sleep(1.0)
